@@ -166,7 +166,7 @@ def test_target_wrong_length(toy):
 @pytest.mark.parametrize(
     ("kwargs", "msg"),
     [
-        ({"method": "BFGS"}, r"`method` must be one of \['Nelder-Mead', 'Powell', 'L-BFGS-B'\], "
+        ({"method": "BFGS"}, r"`method` must be one of \['Nelder-Mead', 'Powell', 'L-BFGS-B', 'nested'\], "
                              r"got 'BFGS'"),
         ({"maxfev": 0}, "`maxfev` must be a positive integer, got 0"),
         ({"xtol": -1.0}, "`xtol` must be > 0, got -1.0"),

@@ -20,8 +20,13 @@ from robustmbs.errors import InputError
 
 __all__ = ["METHODS", "DesignResult", "NeighbourComparison", "optimize"]
 
-#: The scipy.optimize.minimize methods offered: all three accept bounds.
-METHODS: tuple[str, ...] = ("Nelder-Mead", "Powell", "L-BFGS-B")
+#: The optimisers offered: three scipy.optimize.minimize methods (all accept bounds) and
+#: "nested", the profile search of :func:`optimize` (Notes) for problems that evaluate
+#: designs sharing one component cheaply.
+METHODS: tuple[str, ...] = ("Nelder-Mead", "Powell", "L-BFGS-B", "nested")
+
+#: Inner searches of "nested" stop after this many designs unless ``options`` says otherwise.
+_INNER_MAXITER = 50
 
 # Edge of Nelder-Mead's first simplex, as a fraction of each box width: large enough that the
 # first moves see the cost's shape rather than its rounding, small enough to stay local.
@@ -134,9 +139,9 @@ def _check_method(method: Any) -> str:
     raise InputError(f"`method` must be one of {list(METHODS)}, got {method!r}")
 
 
-def _check_maxfev(maxfev: Any) -> int:
+def _check_maxfev(maxfev: Any, name: str = "maxfev") -> int:
     if isinstance(maxfev, bool) or not isinstance(maxfev, (int, np.integer)) or maxfev < 1:
-        raise InputError(f"`maxfev` must be a positive integer, got {maxfev!r}")
+        raise InputError(f"`{name}` must be a positive integer, got {maxfev!r}")
     return int(maxfev)
 
 
@@ -166,8 +171,11 @@ def _initial_simplex(u0: FloatArray) -> FloatArray:
 def _scipy_options(
     method: str, n_d: int, xtol: float, ftol: float, maxfev: int, options: Mapping[str, Any] | None
 ) -> dict[str, Any]:
-    if method == "Nelder-Mead":
-        opts: dict[str, Any] = {"xatol": xtol, "fatol": ftol, "maxfev": maxfev}
+    if method == "nested":
+        opts: dict[str, Any] = {"xatol": xtol, "maxiter": maxfev, "inner_maxiter": _INNER_MAXITER,
+                                "outer": n_d - 1}
+    elif method == "Nelder-Mead":
+        opts = {"xatol": xtol, "fatol": ftol, "maxfev": maxfev}
     elif method == "Powell":
         opts = {"xtol": xtol, "ftol": ftol, "maxfev": maxfev}
     else:
@@ -215,10 +223,15 @@ def optimize(
         else the box centre.
     cost_map : CostMap, optional
         A map computed beforehand (often a coarse one); its best point starts the search.
-    method : {"Nelder-Mead", "Powell", "L-BFGS-B"}, default "Nelder-Mead"
+    method : {"Nelder-Mead", "Powell", "L-BFGS-B", "nested"}, default "Nelder-Mead"
         The scipy.optimize.minimize method, run with the box as bounds. The derivative-free
         bounded Nelder-Mead is the default; L-BFGS-B uses forward differences and needs a
-        finite cost everywhere in the box (no design where every sample fails).
+        finite cost everywhere in the box (no design where every sample fails). "nested"
+        (two components only) minimises the profile ``min_{d_i} D(d)`` over the outer
+        component by bounded Brent searches, one inner Brent search per outer value (Notes):
+        for a solver whose designs sharing the outer component are cheap (the ride-comfort
+        problem: one eigendecomposition per sample and seat damping, the suspension damping
+        by low-rank updates).
     level : float, default 1.0
         The uncertainty level passed to ``performance``.
     performance_batch : callable, optional
@@ -230,9 +243,12 @@ def optimize(
         Tolerance on the cost relative to ``D(x0)`` (Nelder-Mead's ``fatol``, Powell's and
         L-BFGS-B's ``ftol``).
     maxfev : int, default 200
-        Budget of designs the optimiser may evaluate.
+        Budget of designs the optimiser may evaluate ("nested": of outer values, each with
+        an inner search of at most ``options["inner_maxiter"]`` (50) designs).
     options : mapping, optional
-        Further scipy options; they override the ones above.
+        Further scipy options; they override the ones above. "nested" takes ``xatol``,
+        ``maxiter``, ``inner_maxiter`` and ``outer`` (the index of the outer component,
+        default the last).
     neighbour_step : float, default 0.05
         Offset of the neighbours compared with the optimum, a fraction of each box width.
     confidence : float, default 0.95
@@ -260,6 +276,15 @@ def optimize(
     D(d_opt)`` from the per-sample differences (:func:`paired_difference`). Requiring every
     interval to exclude 0 is an intersection-union test, so its level needs no correction
     for the number of neighbours.
+
+    "nested" writes ``min_d D(d) = min_{d_o} p(d_o)`` with the profile
+    ``p(d_o) = min_{d_i} D(d_o, d_i)``, exact for any function. Both minimisations are
+    bounded Brent searches (``scipy.optimize.minimize_scalar``, golden section with
+    parabolic steps, to ``xatol`` in the unit box). With a ``cost_map`` the outer search
+    runs over the map's cells next to its best point (one grid step either side) and each
+    inner search over two steps either side (the inner minimiser moves with the outer
+    value); without one, over the whole box. Like every local search it finds the minimum
+    that the map's best point leads to.
 
     Examples
     --------
@@ -299,11 +324,14 @@ def optimize(
             return float(v / scale) if np.isfinite(v) else float("inf")
 
         u0 = box.to_unit(start)
-        if method == "Nelder-Mead" and "initial_simplex" not in opts:
-            opts["initial_simplex"] = _initial_simplex(u0)
-        res = sopt.minimize(
-            objective, u0, method=method, bounds=[(0.0, 1.0)] * box.n_d, options=opts
-        )
+        if method == "nested":
+            res = _nested(objective, box, u0, cost_map, opts)
+        else:
+            if method == "Nelder-Mead" and "initial_simplex" not in opts:
+                opts["initial_simplex"] = _initial_simplex(u0)
+            res = sopt.minimize(
+                objective, u0, method=method, bounds=[(0.0, 1.0)] * box.n_d, options=opts
+            )
         path, path_cost = ev.path_arrays()
         # The best design evaluated, not only scipy's x: a finite-difference probe or an
         # earlier vertex may be lower, and every one of them is a genuine estimate.
@@ -340,6 +368,66 @@ def optimize(
         target=ev.target,
         level=ev.level,
     )
+
+
+def _bracket(box: Box, u0: FloatArray, cost_map: CostMap | None, k: int, steps: int
+             ) -> tuple[float, float]:
+    """Unit-box interval of component ``k``: ``steps`` map grid steps either side of ``u0``
+    (the whole [0, 1] without a map)."""
+    if cost_map is None or cost_map.grids[k].size < 2:
+        return 0.0, 1.0
+    g = (np.asarray(cost_map.grids[k], float) - box.lower[k]) / box.width[k]
+    h = float(np.max(np.diff(g)))
+    return max(0.0, float(u0[k]) - steps * h), min(1.0, float(u0[k]) + steps * h)
+
+
+def _nested(
+    objective: Any, box: Box, u0: FloatArray, cost_map: CostMap | None, opts: Mapping[str, Any]
+) -> sopt.OptimizeResult:
+    """The profile search of :func:`optimize` (method "nested") on the unit box."""
+    if box.n_d != 2:
+        raise InputError(
+            f"`method` 'nested' needs a design of 2 components, got n_d = {box.n_d}"
+        )
+    known = {"xatol", "maxiter", "inner_maxiter", "outer"}
+    extra = sorted(set(opts) - known)
+    if extra:
+        raise InputError(f"`options` of method 'nested' must be among {sorted(known)}, got {extra}")
+    o = opts["outer"]
+    if isinstance(o, bool) or not isinstance(o, (int, np.integer)) or o not in (0, 1):
+        raise InputError(f"`options['outer']` must be 0 or 1 (a component index), got {o!r}")
+    i = 1 - int(o)
+    xatol = check_positive("options['xatol']", opts["xatol"])
+    maxiter = _check_maxfev(opts["maxiter"], "options['maxiter']")
+    inner_maxiter = _check_maxfev(opts["inner_maxiter"], "options['inner_maxiter']")
+    outer_b = _bracket(box, u0, cost_map, int(o), 1)
+    inner_b = _bracket(box, u0, cost_map, i, 2)
+    inner_ok: list[bool] = []
+    best: dict[str, Any] = {"f": np.inf, "u": u0.copy()}
+
+    def profile(uo: float) -> float:
+        u = np.empty(2)
+        u[o] = uo
+
+        def f(ui: float) -> float:
+            u[i] = ui
+            v = objective(u)
+            if v < best["f"]:
+                best["f"], best["u"] = v, u.copy()
+            return v
+
+        r = sopt.minimize_scalar(f, bounds=inner_b, method="bounded",
+                                 options={"xatol": xatol, "maxiter": inner_maxiter})
+        inner_ok.append(bool(r.success))
+        return float(r.fun)
+
+    r = sopt.minimize_scalar(profile, bounds=outer_b, method="bounded",
+                             options={"xatol": xatol, "maxiter": maxiter})
+    success = bool(r.success) and all(inner_ok)
+    n_bad = inner_ok.count(False)
+    message = str(r.message) if not n_bad else f"{r.message}; {n_bad} inner search(es) hit inner_maxiter"
+    return sopt.OptimizeResult(x=best["u"], fun=best["f"], success=success, status=0 if success else 1,
+                               message=message, nit=int(getattr(r, "nit", 0) or 0))
 
 
 def neighbour_points(box: Box, d: FloatArray, step: float) -> list[tuple[int, int, FloatArray]]:

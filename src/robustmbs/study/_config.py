@@ -279,7 +279,7 @@ class DesignConfig(_Section):
     d_init: Pair = (2217.0, 318.0)
     box: BoxConfig = BoxConfig()
     target: tuple[NonNegativeFloat, NonNegativeFloat] = (0.0, 0.0)
-    method: Literal["Nelder-Mead", "Powell", "L-BFGS-B"] = "Nelder-Mead"
+    method: Literal["Nelder-Mead", "Powell", "L-BFGS-B", "nested"] = "Nelder-Mead"
 
     @model_validator(mode="after")
     def _inside(self) -> DesignConfig:
