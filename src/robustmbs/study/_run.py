@@ -374,7 +374,12 @@ def run_study(config: StudyConfig, *, out: str | Path = "robustmbs-results", res
             acc_f = td.frequencies()
             psd_time = np.asarray(tres.outputs["psd"].values)[ok_time]  # (n_ok, 2, 2, n_f)
         with _Stage("psd", timings, prog):
-            psd_freq = p_tab.psd(np.stack([d_init, d_opt]), level, f=acc_f)  # (2, N, 2, n_f)
+            # Fig. 4's frequency-path curves: the mean over the time path's own samples (the
+            # first time_samples), like for like with the periodogram mean beside them, and 30
+            # times cheaper at the paper's scale than the 2000 Table-1 samples on this grid
+            p_psd = RideComfortProblem(cfg, speed=speed, bank=bank, n_samples=min(b.time_samples, b.table_samples),
+                                       threads=workers)
+            psd_freq = p_psd.psd(np.stack([d_init, d_opt]), level, f=acc_f)  # (2, n_time, 2, n_f)
             psd_freq_mean = np.nanmean(psd_freq, axis=1)
             road_data = _road_realisation(cfg, speed)
         with _Stage("robustness", timings, prog):
@@ -485,6 +490,7 @@ def _dataset(cfg, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G_
     G_time = np.where(ok_time[:, None, None], G_time, np.nan)
     tmean = np.nanmean(psd_time, axis=0) if psd_time.shape[0] else np.full((2, 2, acc_f.size), np.nan)
     pt = ("point", "f_acc")
+    same = "frequency path, on the time path's samples"
     road_long = {
         "z": "front-left road elevation, sample 0",
         "target": "ISO 8608 target PSD (temporal, one-sided)",
@@ -499,8 +505,8 @@ def _dataset(cfg, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G_
         "acc_f": (("f_acc",), acc_f, {"units": "Hz"}),
         "acc_psd_init": (pt, tmean[0], {**acc_u, "long_name": "mean PSD of P1/P2 vertical acc. at d_init, time path"}),
         "acc_psd_opt": (pt, tmean[1], {**acc_u, "long_name": "mean PSD of P1/P2 vertical acc. at d_opt, time path"}),
-        "acc_psd_init_freq": (pt, psd_freq_mean[0], {**acc_u, "long_name": "mean PSD at d_init, frequency path"}),
-        "acc_psd_opt_freq": (pt, psd_freq_mean[1], {**acc_u, "long_name": "mean PSD at d_opt, frequency path"}),
+        "acc_psd_init_freq": (pt, psd_freq_mean[0], {**acc_u, "long_name": f"mean PSD at d_init, {same}"}),
+        "acc_psd_opt_freq": (pt, psd_freq_mean[1], {**acc_u, "long_name": f"mean PSD at d_opt, {same}"}),
         "weight_f": (("f_w",), wf, {"units": "Hz"}),
         "weight_wk": (("f_w",), weighting(wf, "Wk"), {"units": "1", "long_name": "ISO 2631-1 Wk magnitude"}),
         "map_d3": (("d3",), cmap.grids[0], {"units": "N s/m"}),
