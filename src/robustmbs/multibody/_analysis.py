@@ -15,6 +15,15 @@ model has to first order, geometric stiffness of loaded joints included:
 with ``M = N^T M N``, ``u`` the driving-constraint values (e.g. the road under each wheel).
 Outputs (accelerations of body points) are linearised the same way:
 ``y = Dz z + Dv z' + D0 u + D1 u' + D2 u''``.
+
+Two implementations of the same differences: the compiled one (``kernel="numba"``, the
+default, :mod:`robustmbs.multibody._kernel_linear`), each sample's columns in one compiled
+call, and the numpy one (``kernel="numpy"``), one batched array evaluation per column, kept
+as the oracle and used whenever the compiled kernel cannot run the model (Python-callable
+force laws, joint friction: ``_kernel.unsupported_reason``). They agree to the round-off
+of the evaluations divided by the step, about 1e-10 relative on the reference vehicle.
+Measured there (one core, batches of 64 and 256, benchmarks/bench_linearisation.py): the
+equilibrium and the linearisation of a sample take 30 ms by numpy, 1.8 ms compiled.
 """
 
 from __future__ import annotations
@@ -23,11 +32,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robustmbs.errors import SimulationError
+from robustmbs._validation import check_count
+from robustmbs.errors import InputError, SimulationError
 from robustmbs.multibody._assembly import BoundModel, State
 from robustmbs.multibody._rotations import quat_multiply, rotvec_to_quat
 
 __all__ = ["Equilibrium", "LinearModel", "linearize", "static_equilibrium"]
+
+#: The implementations of the finite differences (module notes).
+KERNELS = ("numba", "numpy")
 
 
 def _increment(st: State, dx: np.ndarray) -> State:
@@ -59,21 +72,55 @@ class Equilibrium:
     residual: np.ndarray  # (S,) max |N^T Q| [N or N m]
     iterations: int
     t: float
+    #: which implementation ran: "numba", "numpy" or "numpy (fallback: <why>)"
+    kernel: str = "numpy"
 
 
 def _drive_at(bm: BoundModel, t: float):
     return tuple(x[0] for x in bm.drive(np.array([t])))
 
 
+def _check_kernel(kernel: str, threads: int) -> int:
+    if kernel not in KERNELS:
+        raise InputError(f"`kernel` must be one of {KERNELS}, got {kernel!r}")
+    return check_count("threads", threads)
+
+
+def _choose(bm: BoundModel, kernel: str) -> tuple[bool, str]:
+    """(compiled?, what to report) for the requested kernel."""
+    if kernel == "numpy":
+        return False, "numpy"
+    # numba is imported at the first compiled call, as by simulate: not by the package
+    from robustmbs.multibody._kernel import unsupported_reason
+
+    reason = unsupported_reason(bm)
+    return (True, "numba") if reason is None else (False, f"numpy (fallback: {reason})")
+
+
+def _basis(bm: BoundModel, C: np.ndarray) -> np.ndarray:
+    S, nd = bm.n_samples, bm.nd
+    if bm.n_rows:
+        return _null_basis(C, bm.asm.n_dof)
+    return np.broadcast_to(np.eye(6 * nd), (S, 6 * nd, 6 * nd))
+
+
+def _not_found(max_iter: int, res: np.ndarray) -> SimulationError:
+    return SimulationError(
+        f"static equilibrium not found in {max_iter} Newton iterations (residual "
+        f"{np.max(res):.3g} relative to m g): the model may be unstable (a free degree of "
+        "freedom without a spring) or the start too far from equilibrium"
+    )
+
+
 def static_equilibrium(
     bm: BoundModel, *, t: float = 0.0, initial: State | None = None, tol: float = 1e-8,
-    max_iter: int = 50,
+    max_iter: int = 50, kernel: str = "numba", threads: int = 1,
 ) -> Equilibrium:
     """Static equilibrium under gravity and preloads, with the drivers held at time ``t``.
 
     Newton's method on the generalized forces in independent coordinates, ``N^T M a(q) = 0``
-    at zero velocity, with a finite-difference Jacobian (one batched evaluation per degree of
-    freedom) and a projection onto the constraints after each update.
+    at zero velocity, with a finite-difference Jacobian (one projected evaluation per degree
+    of freedom) and a projection onto the constraints after each update.
 
     Parameters
     ----------
@@ -81,23 +128,85 @@ def static_equilibrium(
         The bound model (``Assembly.bind``) for a batch of parameter sets.
     t : float
         Time at which the drivers' values are taken [s].
+    initial : State, optional
+        Starting state (default: the reference configuration); its velocities are ignored.
     tol : float
         Convergence tolerance on the generalized forces, relative to the weights ``m |g|``.
+    max_iter : int
+        Newton iterations at most.
+    kernel : {"numba", "numpy"}
+        The compiled evaluations (default; the numpy path is used instead, and reported,
+        when the model has elements the kernel cannot run) or the numpy ones (the oracle).
+    threads : int
+        Threads over disjoint sample ranges for the compiled path (default 1: the studies
+        parallelise over worker processes already).
 
     Returns
     -------
     Equilibrium
+        ``kernel`` says which implementation ran.
+
+    Notes
+    -----
+    Each sample iterates until its own residual ``max |N^T M a| / (max(m) max(1, |g|))``
+    is below ``tol`` and is then left alone, so that its equilibrium does not depend on the
+    other samples of its batch. Both implementations take the same steps; the compiled one
+    differs by round-off (tests/multibody/test_linearize_fast.py).
+
+    Examples
+    --------
+    >>> from robustmbs.models import quarter_car
+    >>> qc = quarter_car()
+    >>> bm = qc.model.assemble().bind(inputs={qc.input: 0.0})
+    >>> eq = static_equilibrium(bm)
+    >>> eq.kernel, bool(eq.residual.max() < 1e-6)
+    ('numba', True)
     """
+    threads = _check_kernel(kernel, threads)
     drive = _drive_at(bm, t)
-    kin = bm.kinematics(*drive)
     st = (bm.reference_state() if initial is None else initial).copy()
     st.v[:] = 0.0
     st.w[:] = 0.0
+    # per sample, like the convergence test, so that the batch does not change a sample
+    scale = np.max(bm.m, axis=1, initial=0.0) * max(1.0, float(np.linalg.norm(bm.g)))
+    compiled, used = _choose(bm, kernel)
+    if compiled:
+        eq = _equilibrium_numba(bm, st, drive, scale, t, tol, max_iter, threads)
+        if eq is not None:
+            return eq
+        used = "numpy (fallback: a compiled evaluation failed in some sample)"
+    return _equilibrium_numpy(bm, st, drive, scale, t, tol, max_iter, used)
+
+
+def _equilibrium_numba(bm: BoundModel, st: State, drive, scale: np.ndarray, t: float,
+                       tol: float, max_iter: int, threads: int) -> Equilibrium | None:
+    """The compiled Newton iterations (``_kernel_linear``); None if an evaluation failed."""
+    from robustmbs.multibody import _kernel_linear
+
+    it_ = _kernel_linear.EquilibriumIteration(bm, st.r, st.p, drive, scale, threads=threads)
+    res = np.full(bm.n_samples, np.inf)
+    it = 0
+    for it in range(1, max_iter + 1):  # noqa: B007 (the count is reported after the loop)
+        if not it_.ok:
+            return None
+        res = it_.step(_basis(bm, it_.C), tol)
+        if not it_.ok:
+            return None
+        if np.max(res) < tol:
+            break
+    else:
+        raise _not_found(max_iter, res)
+    out = State(it_.r, it_.p, np.zeros_like(st.v), np.zeros_like(st.w))
+    return Equilibrium(state=out, residual=res * scale, iterations=it, t=t, kernel="numba")
+
+
+def _equilibrium_numpy(bm: BoundModel, st: State, drive, scale: np.ndarray, t: float,
+                       tol: float, max_iter: int, used: str) -> Equilibrium:
+    """The numpy Newton iterations: one batched evaluation per Jacobian column."""
+    kin = bm.kinematics(*drive)
     st, _, _ = bm.project(st, kin, drive, velocities=False)
     S, nd = bm.n_samples, bm.nd
     n_dof = bm.asm.n_dof
-    # per sample, like the convergence test, so that the batch does not change a sample
-    scale = np.max(bm.m, axis=1, initial=0.0) * max(1.0, float(np.linalg.norm(bm.g)))
 
     def gen_force(s: State, N: np.ndarray) -> np.ndarray:
         a, dw, _ = bm.accelerations(t, s, kin, drive)
@@ -109,7 +218,7 @@ def static_equilibrium(
     for it in range(1, max_iter + 1):  # noqa: B007 (the count is reported after the loop)
         r, R, v, W = bm._full(st, kin)
         _, C, _, _ = bm.constraint_terms(drive, r, R, v, W, kin)
-        N = _null_basis(C, n_dof) if bm.n_rows else np.broadcast_to(np.eye(6 * nd), (S, 6 * nd, 6 * nd))
+        N = _basis(bm, C)
         g0 = gen_force(st, N)
         res = np.max(np.abs(g0), axis=-1) / scale
         if np.max(res) < tol:
@@ -131,12 +240,8 @@ def static_equilibrium(
         on = (res >= tol)[:, None, None]
         st = State(np.where(on, new.r, st.r), np.where(on, new.p, st.p), st.v, st.w)
     else:
-        raise SimulationError(
-            f"static equilibrium not found in {max_iter} Newton iterations (residual "
-            f"{np.max(res):.3g} relative to m g): the model may be unstable (a free degree of "
-            "freedom without a spring) or the start too far from equilibrium"
-        )
-    return Equilibrium(state=st, residual=res * scale, iterations=it, t=t)
+        raise _not_found(max_iter, res)
+    return Equilibrium(state=st, residual=res * scale, iterations=it, t=t, kernel=used)
 
 
 @dataclass(frozen=True)
@@ -158,6 +263,9 @@ class LinearModel:
     input_names : tuple of str
         The driving constraints, in the order of u.
     equilibrium : Equilibrium
+    kernel : str
+        Which implementation computed the differences: "numba", "numpy" or
+        "numpy (fallback: <why>)".
     """
 
     M: np.ndarray
@@ -168,6 +276,7 @@ class LinearModel:
     outputs: dict
     input_names: tuple[str, ...]
     equilibrium: Equilibrium
+    kernel: str = "numpy"
 
     @property
     def n_dof(self) -> int:
@@ -244,6 +353,8 @@ def linearize(
     points: dict | None = None,
     t: float = 0.0,
     eps: float = 1e-6,
+    kernel: str = "numba",
+    threads: int = 1,
 ) -> LinearModel:
     """Linearise the model about a static equilibrium (computed when not given).
 
@@ -254,25 +365,49 @@ def linearize(
     points : dict, optional
         ``{name: (body, point or None)}``: outputs, the world acceleration of body points
         (``None``: the body's centre of mass).
+    t : float
+        Time of the equilibrium when it is computed here [s].
     eps : float
         Central-difference step (tangent coordinates [m, rad], inputs [m]).
+    kernel : {"numba", "numpy"}
+        The compiled differences (default; the numpy path is used instead, and reported in
+        ``LinearModel.kernel``, when the model has elements the kernel cannot run) or the
+        numpy ones (the oracle). Also used for the equilibrium when it is computed here.
+    threads : int
+        Threads over disjoint sample ranges for the compiled path (default 1: the studies
+        parallelise over worker processes already).
 
     Returns
     -------
     LinearModel
+
+    Notes
+    -----
+    Per sample, ``2 n_f`` projected position perturbations, ``2 n_f`` velocity perturbations
+    and ``6 n_u`` perturbations of the driver values and rates, each one evaluation of the
+    accelerations (module notes). The mass matrix is ``N^T M N`` exactly.
+
+    Examples
+    --------
+    >>> from robustmbs.models import quarter_car
+    >>> qc = quarter_car()
+    >>> bm = qc.model.assemble().bind(inputs={qc.input: 0.0})
+    >>> lin = linearize(bm, points={"s": ("sprung", None)})
+    >>> lin.kernel, lin.M.shape, lin.B.shape
+    ('numba', (1, 2, 2), (1, 3, 2, 1))
     """
+    threads = _check_kernel(kernel, threads)
     if equilibrium is None:
-        equilibrium = static_equilibrium(bm, t=t)
+        equilibrium = static_equilibrium(bm, t=t, kernel=kernel, threads=threads)
     asm = bm.asm
     t = equilibrium.t
     st0 = equilibrium.state
-    S, nd = bm.n_samples, bm.nd
-    n_dof = asm.n_dof
+    S = bm.n_samples
     drive0 = _drive_at(bm, t)
     kin0 = bm.kinematics(*drive0)
     r, R, v, W = bm._full(st0, kin0)
     _, C, _, _ = bm.constraint_terms(drive0, r, R, v, W, kin0)
-    N = _null_basis(C, n_dof) if bm.n_rows else np.broadcast_to(np.eye(6 * nd), (S, 6 * nd, 6 * nd)).copy()
+    N = _basis(bm, C).copy()
     pts = []
     for name, (bname, P) in (points or {}).items():
         k = asm.body_index(bname)
@@ -281,6 +416,44 @@ def linearize(
         else:
             s_loc = asm._local_point(bm.params, np.array([k]), np.broadcast_to(np.asarray(P, float), (S, 1, 3)))
         pts.append((name, np.array([k]), s_loc))
+    compiled, used = _choose(bm, kernel)
+    cols = None
+    if compiled:
+        from robustmbs.multibody import _kernel_linear
+
+        cols = _kernel_linear.linear_columns(bm, st0, N, drive0, eps, pts, threads=threads)
+        if cols is None:
+            used = "numpy (fallback: a compiled evaluation failed in some sample)"
+    if cols is None:
+        cols = _columns_numpy(bm, st0, N, drive0, kin0, eps, pts, t)
+    Kh, Ch, B, Dz, Dv, Du = cols
+    # mass matrix in independent coordinates; K and C scaled by it (symmetric for a
+    # conservative, non-gyroscopic model)
+    Mz = _tangent_mass(bm, N)
+    Bm = np.einsum("sfg,sogu->sofu", Mz, B)
+    outputs = {name: (Dz[o], Dv[o], Du[o]) for o, (name, _, _) in enumerate(pts)}
+    return LinearModel(
+        M=Mz, C=Mz @ Ch, K=Mz @ Kh, B=Bm, basis=N, outputs=outputs,
+        input_names=tuple(asm.driver_names), equilibrium=equilibrium, kernel=used,
+    )
+
+
+def _tangent_mass(bm: BoundModel, N: np.ndarray) -> np.ndarray:
+    """``N^T M N`` (S, n_f, n_f), M block diagonal: m I and J per dynamic body."""
+    S, n6, nf = N.shape
+    Nb = N.reshape(S, bm.nd, 6, nf)
+    MN = np.empty_like(Nb)
+    MN[:, :, :3] = bm.m[:, :, None, None] * Nb[:, :, :3]
+    MN[:, :, 3:] = bm.J @ Nb[:, :, 3:]
+    return np.swapaxes(N, 1, 2) @ MN.reshape(S, n6, nf)
+
+
+def _columns_numpy(bm: BoundModel, st0: State, N: np.ndarray, drive0, kin0, eps: float,
+                   pts: list, t: float) -> tuple[np.ndarray, ...]:
+    """The central differences of :func:`linearize` by batched numpy evaluations (the
+    oracle): ``Kh, Ch, B, Dz, Dv, Du`` as ``_kernel_linear.linear_columns`` returns them."""
+    S, nd = bm.n_samples, bm.nd
+    n_dof = N.shape[-1]
 
     def evaluate(st: State, drive):
         # the massless bodies' motion depends on the drivers alone: solve it once for the
@@ -330,16 +503,4 @@ def linearize(
             B[:, order, :, k] = (zp - zm) / (2 * eps)
             for o in range(ny):
                 Du[o, :, order, :, k] = (yp[o] - ym[o]) / (2 * eps)
-    # mass matrix in independent coordinates; K and C scaled by it (symmetric for a
-    # conservative, non-gyroscopic model)
-    Mfull = np.zeros((S, 6 * nd, 6 * nd))
-    for b in range(nd):
-        Mfull[:, 6 * b : 6 * b + 3, 6 * b : 6 * b + 3] = bm.m[:, b, None, None] * np.eye(3)
-        Mfull[:, 6 * b + 3 : 6 * b + 6, 6 * b + 3 : 6 * b + 6] = bm.J[:, b]
-    Mz = np.einsum("snf,snm,smg->sfg", N, Mfull, N)
-    Bm = np.einsum("sfg,sogu->sofu", Mz, B)
-    outputs = {name: (Dz[o], Dv[o], Du[o]) for o, (name, _, _) in enumerate(pts)}
-    return LinearModel(
-        M=Mz, C=Mz @ Ch, K=Mz @ Kh, B=Bm, basis=N, outputs=outputs,
-        input_names=tuple(asm.driver_names), equilibrium=equilibrium,
-    )
+    return Kh, Ch, B, Dz, Dv, Du

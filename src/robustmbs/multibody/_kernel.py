@@ -43,6 +43,11 @@ Compilation: the first call in a fresh environment compiles the kernel (30 to 70
 loaded cores); numba's on-disk cache (``cache=True``, in ``__pycache__``) makes later
 processes load it in about a second.
 
+The same equations of motion also give the finite differences of ``linearize`` and
+``static_equilibrium`` (the last compiled section, :func:`_fd_batch`, driven by
+:mod:`robustmbs.multibody._kernel_linear`); its first call compiles for 8 s more (16 s
+when it comes first).
+
 The driver values ``f, df, ddf`` of the driving constraints are evaluated by the numpy
 ``BoundModel.drive`` in chunks of steps on the half-step grid (the signals' interpolation is
 vectorised and cheap). The massless bodies' motion is computed in the kernel rather than by
@@ -511,17 +516,25 @@ def _kin_wk(nb, KN):
     two-body arrays (the massless body, the ground), and the residual rows, Jacobian and
     its LU factors at the reference configuration (the start of every Newton solve), flat
     like the row tables."""
-    typ, bi, _bj, _drv, ka_, kb_, ksi, ksj, ref_r, ref_p = KN
-    nk = ref_r.shape[0]
+    nk = KN[8].shape[0]
     R2 = np.zeros((2, 3, 3))
     for m in range(3):
         R2[1, m, m] = 1.0
-    r2, v2, W2 = np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3))
-    cc = np.zeros((2, 6))
-    phi0, C0, L0 = np.zeros(6 * nk), np.zeros((6 * nk, 6)), np.zeros((6 * nk, 6))
-    piv0, ok0 = np.zeros(6 * nk, dtype=np.int64), np.zeros(nk, dtype=np.bool_)
-    L6, p6 = np.zeros((6, 6)), np.zeros(6, dtype=np.int64)
-    for k in range(nk):
+    wk = (np.zeros((6, 6)), np.zeros(6, dtype=np.int64), np.zeros(6), np.zeros((2, 6)),
+          np.zeros((2, 3)), R2, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros(6 * nk),
+          np.zeros((6 * nk, 6)), np.zeros((6 * nk, 6)), np.zeros(6 * nk, dtype=np.int64),
+          np.zeros(nk, dtype=np.bool_))
+    _kin_wk_fill(nb, KN, wk)
+    return wk
+
+
+@numba.njit(**_JIT_LOOP)
+def _kin_wk_fill(nb, KN, wk):
+    """The reference-configuration part of the work arrays ``wk`` of :func:`_kinematics`
+    (:func:`_kin_wk`) for the rows ``KN``; its 6x6 system and pivots serve as scratch."""
+    typ, bi, _bj, _drv, ka_, kb_, ksi, ksj, ref_r, ref_p = KN
+    L6, p6, _res, cc, r2, R2, v2, W2, phi0, C0, L0, piv0, ok0 = wk
+    for k in range(ref_r.shape[0]):
         _quat_to_matrix(ref_p[k, 0], ref_p[k, 1], ref_p[k, 2], ref_p[k, 3], R2, 0)
         for m in range(3):
             r2[0, m] = ref_r[k, m]
@@ -538,8 +551,6 @@ def _kin_wk(nb, KN):
             piv0[6 * k + q] = p6[q]
             for m in range(6):
                 L0[6 * k + q, m] = L6[q, m]
-    return (np.zeros((6, 6)), np.zeros(6, dtype=np.int64), np.zeros(6), cc, r2, R2, v2, W2,
-            phi0, C0, L0, piv0, ok0)
 
 
 # ---------------------------------------------------------------------------------------
@@ -1049,6 +1060,313 @@ def _batch_chunk(s0, s1, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, acc, step0, nc,
                       pt_b, pt_s[s], o_r[s], o_p[s], o_v[s], o_w[s], o_a[s], o_dw[s],
                       o_ppos[s], o_pvel[s], o_pacc[s], o_lam[s], tol, status[s:s + 1],
                       drift[s], t0)
+
+
+# ---------------------------------------------------------------------------------------
+# finite differences of one sample: linearisation and static equilibrium
+# ---------------------------------------------------------------------------------------
+# Driven from robustmbs.multibody._kernel_linear. They live in this file, not there,
+# because numba's on-disk cache watches only the file a function is defined in: a caller
+# in another file would keep running a stale copy of the functions it inlines from here
+# after they are edited (numba issues #6845, #8396).
+#
+# Compile time shaped the layout. Every compiled function links in, optimises again and
+# compiles to machine code everything it calls, so each level of functions between an
+# entry point and the equations of motion costs their compile time once more, and so does
+# every entry point. Hence one entry point for the three jobs (:func:`_fd_batch`), allocating
+# nothing (the caller's work arrays), its passes in one loop with one call site of the
+# projection and one of the accelerations, and its two helpers around them inlined by
+# numba (``inline="always"``). Measured for the first call in a fresh environment (two
+# loaded cores): 36 s with an entry point per job and a compiled per-sample level, 16 s
+# this way, 8 s when the RK4 kernel is already compiled (it shares the equations of motion).
+_JIT_INLINE = {**_JIT_LOOP, "inline": "always"}
+#: Jobs of :func:`_fd_batch`: project the positions, one Newton step, linearise.
+FD_PROJECT, FD_NEWTON, FD_LINEAR = 0, 1, 2
+
+
+@numba.njit(**_JIT_LOOP)
+def _move(nd, r0, p0, dx, c, r, p):
+    """``(r, p) = (r0, p0) (+) c dx`` for tangent increments dx (nd, 6): world translations
+    added, body-frame rotations composed by the exponential map (``_analysis._increment``)."""
+    for b in range(nd):
+        for k in range(3):
+            r[b, k] = r0[b, k] + c * dx[b, k]
+        d0, d1, d2, d3 = _rotvec_to_quat(c * dx[b, 3], c * dx[b, 4], c * dx[b, 5])
+        q0, q1, q2, q3 = _qmul(p0[b, 0], p0[b, 1], p0[b, 2], p0[b, 3], d0, d1, d2, d3)
+        nrm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        p[b, 0], p[b, 1], p[b, 2], p[b, 3] = q0 / nrm, q1 / nrm, q2 / nrm, q3 / nrm
+
+
+@numba.njit(**_JIT_LOOP)
+def _column(nd, N, k, x6):
+    """Column k of the tangent basis N (6 nd, n_f) as increments x6 (nd, 6)."""
+    for b in range(nd):
+        for q in range(6):
+            x6[b, q] = N[6 * b + q, k]
+
+
+@numba.njit(**_JIT_LOOP)
+def _copy2(a, b):
+    for i in range(a.shape[0]):
+        for k in range(a.shape[1]):
+            b[i, k] = a[i, k]
+
+
+@numba.njit(**_JIT_INLINE)
+def _project_positions(nd, nb, IN, CN, r, p, v, w, kin, f, df, ddf, wk, tol):
+    """Mass-weighted projection of the positions alone, ``BoundModel.project(velocities=
+    False)``: Newton until max |phi| < tol, 10 steps at most. False if ``C M^-1 C^T`` is
+    singular. Leaves in ``wk`` the rows (``_cterms``) at the final positions, and no
+    factorisation to reuse."""
+    rA, RA, vA, WA, _F, _T, Cb, Cbod, MiCt, A, phi, gam, vrhs, y, cc, x6 = wk
+    nr = phi.shape[0]
+    for it in range(11):
+        _fill(nd, r, p, v, w, kin, rA, RA, vA, WA)
+        _cterms(nd, nb, CN, kin, rA, RA, vA, WA, f, df, ddf, Cb, Cbod, phi, gam, vrhs, cc)
+        err = 0.0
+        for k in range(nr):
+            err = max(err, abs(phi[k]))
+        if err < tol or it == 10:
+            return True
+        if not _schur(nr, IN, Cb, Cbod, MiCt, A):
+            return False
+        for k in range(nr):
+            y[k] = phi[k]
+        _chol_solve(A, nr, y)
+        x6[:] = 0.0
+        _sub_minv_ct(nr, Cbod, MiCt, y, x6)  # dx = -M^-1 C^T A^-1 phi
+        _move(nd, r, p, x6, 1.0, r, p)
+    return True
+
+
+@numba.njit(**_JIT_INLINE)
+def _tangent_acc(nd, nb, IN, CN, FE, r, p, v, w, kin, f, df, ddf, wk, acc, lam, reuse, N,
+                 mass, z, pt_b, pt_s, y):
+    """Accelerations of one state in tangent coordinates, ``z = N^T acc`` (n_f,), or with
+    ``mass`` the generalized force ``N^T M acc``; and the world accelerations y (n_pts, 3)
+    of the output points (``BoundModel.point_kinematics``). ``reuse`` as in
+    :func:`_accelerations`."""
+    m, J = IN[0], IN[1]
+    if not _accelerations(nd, nb, IN, CN, FE, r, p, v, w, kin, f, df, ddf, wk, acc, lam, reuse):
+        return False
+    RA, WA = wk[1], wk[3]  # filled by _accelerations at this state
+    for q in range(pt_b.shape[0]):
+        b = pt_b[q]
+        sw = _mvi(RA, b, _g3(pt_s, q))
+        Wb = _g3(WA, b)
+        if b < nd:
+            ab = (acc[b, 0], acc[b, 1], acc[b, 2])
+            al = _mvi(RA, b, (acc[b, 3], acc[b, 4], acc[b, 5]))
+        elif b < nb:
+            ab = _g3(kin[4], b - nd)
+            al = _g3(kin[5], b - nd)
+        else:
+            ab = (0.0, 0.0, 0.0)
+            al = (0.0, 0.0, 0.0)
+        _puti(y, q, _add(_add(ab, _cross(al, sw)), _cross(Wb, _cross(Wb, sw))))
+    if mass:
+        for b in range(nd):
+            aw = _mvi(J, b, (acc[b, 3], acc[b, 4], acc[b, 5]))
+            for q in range(3):
+                acc[b, q] *= m[b]
+                acc[b, 3 + q] = aw[q]
+    for c in range(z.shape[0]):
+        x = 0.0
+        for b in range(nd):
+            for q in range(6):
+                x += N[6 * b + q, c] * acc[b, q]
+        z[c] = x
+    return True
+
+
+@numba.njit(**_JIT_LOOP)
+def _dense_c(nd, wk, Cd):
+    """The dynamic rows' Jacobian C (n_rows, 6 nd), body-frame angular columns
+    (``BoundModel.constraint_terms``), from the blocks of the last :func:`_cterms`."""
+    Cb, Cbod = wk[6], wk[7]
+    Cd[:] = 0.0
+    for k in range(Cb.shape[0]):
+        for side in range(2):
+            b = Cbod[k, side]
+            if b >= 0:
+                for q in range(6):
+                    Cd[k, 6 * b + q] += Cb[k, side, q]
+
+
+@numba.njit(**_JIT_LOOP)
+def _fd_batch(s0, s1, job, nd, nb, IN, CN, KN, FE, st0, N, drv, num, pts, out, Cd, res,
+              status, work):
+    """The finite differences of samples ``s0 <= s < s1`` (threads over sample ranges,
+    like :func:`_batch_chunk`, each with its own ``work``: ``_kernel_linear._work``).
+
+    ``job`` is ``FD_LINEAR``: the central differences of ``_analysis.linearize`` about
+    ``st0 = (r0, p0, v0, w0)``, into ``out = (Kh, Ch, Bh, Dz, Dv, Du)``: Kh, Ch (S, n_f,
+    n_f) = -dz''/dz, -dz''/dz'; Bh (S, 3, n_f, n_u) = dz''/d(u, u', u''); Dz, Dv (S, n_pts,
+    3, n_f) and Du (S, n_pts, 3, 3, n_u) of the points ``pts = (body, local point)``.
+    ``FD_NEWTON``: one Newton step of ``_analysis.static_equilibrium`` at zero velocity, in
+    place on (r0, p0): the residual ``res = max |N^T M a| / scale`` and, where it is not
+    below tol, the forward-difference Jacobian (step eps), the step (at most 0.5 m /
+    0.5 rad) and the projection. ``FD_PROJECT``: the projection of (r0, p0) alone. After
+    these two, C at the new positions is in ``Cd`` (for the next tangent basis).
+    ``num = (eps, tol, projection tol, scale (S,))``, ``drv = (u, u', u'')`` (S, n_u).
+    status[s] = 1 where an evaluation failed (a singular ``C M^-1 C^T`` or Jacobian, a
+    massless body's position not found).
+
+    Every evaluation of a sample is one pass of a single loop, with one call site of the
+    projection and one of the accelerations, in this one function (section notes).
+    """
+    m, J, Jinv, g = IN
+    ctyp, cbi, cbj, cdrv, ca, cb, csi, csj = CN
+    ktyp, kbi, kbj, kdrv, kka, kkb, ksi, ksj, kref_r, kref_p = KN
+    (sp_i, sp_j, sp_si, sp_sj, sp_k, sp_c, sp_l0,
+     ca_i, ca_j, ca_f, ca_si, ca_sj, ca_k, ca_c, ca_d0,
+     bu_i, bu_j, bu_si, bu_sj, bu_K, bu_C, bu_R0) = FE
+    R0, P0, V0, W0 = st0
+    F0, DF0, DDF0 = drv
+    eps, tol, ptol, scale = num
+    pt_b, PT_S = pts
+    KH, CH, BH, DZ, DV, DU = out
+    (wk, kwk, kin0, kin1, r, p, v, w, x6, acc, lam, zp, zm, g0, yp, ym, fd, Jm, piv, Rrel,
+     dR) = work
+    nr, nf, nu, npt = ctyp.shape[0], N.shape[2], F0.shape[1], pt_b.shape[0]
+    h2 = 2.0 * eps
+    if job == FD_LINEAR:
+        # positions (2 n_f); (r0, p0) once, whose factorised C M^-1 C^T (a function of the
+        # positions alone) then serves the velocities (2 n_f) and the drivers' u'' and u'
+        # (4 n_u: the massless bodies' positions do not move); u last (2 n_u)
+        n_pass = 4 * nf + 1 + 6 * nu
+    elif job == FD_NEWTON:
+        n_pass = nf + 2  # the residual, the Jacobian's columns, the step
+    else:
+        n_pass = 1
+    for s in range(s0, s1):
+        INs = (m[s], J[s], Jinv[s], g)
+        CNs = (ctyp, cbi, cbj, cdrv, ca[s], cb[s], csi[s], csj[s])
+        KNs = (ktyp, kbi, kbj, kdrv, kka[s], kkb[s], ksi[s], ksj[s], kref_r, kref_p)
+        FEs = (sp_i, sp_j, sp_si[s], sp_sj[s], sp_k[s], sp_c[s], sp_l0[s],
+               ca_i, ca_j, ca_f, ca_si[s], ca_sj[s], ca_k[s], ca_c[s], ca_d0,
+               bu_i, bu_j, bu_si[s], bu_sj[s], bu_K[s], bu_C[s], bu_R0, Rrel, dR)
+        r0, p0, v0, w0, Ns = R0[s], P0[s], V0[s], W0[s], N[s]
+        f0, df0, ddf0, pt_s = F0[s], DF0[s], DDF0[s], PT_S[s]
+        Kh, Ch, Bh, Dz, Dv, Du = KH[s], CH[s], BH[s], DZ[s], DV[s], DU[s]
+        _kin_wk_fill(nb, KNs, kwk)
+        ok = _kinematics(nb, KNs, f0, df0, ddf0, kin0[0], kin0[1], kin0[2], kin0[3], kin0[4],
+                         kin0[5], kwk)
+        _copy2(v0, v)
+        _copy2(w0, w)
+        rs = 0.0 if ok else np.inf
+        for it in range(n_pass if ok else 0):
+            kin, f, df, ddf = kin0, f0, df0, ddf0
+            reuse, project, evaluate, plus = False, False, True, True
+            k = 0
+            # -- the state of this pass
+            if job == FD_LINEAR:
+                if it < 2 * nf:
+                    k, plus = it // 2, it % 2 == 0
+                    _column(nd, Ns, k, x6)
+                    _move(nd, r0, p0, x6, eps if plus else -eps, r, p)
+                    project = True
+                elif it == 2 * nf:
+                    _copy2(r0, r)
+                    _copy2(p0, p)
+                elif it <= 4 * nf:
+                    k, plus = (it - 2 * nf - 1) // 2, (it - 2 * nf - 1) % 2 == 0
+                    c = eps if plus else -eps
+                    for b in range(nd):
+                        for q in range(3):
+                            v[b, q] = v0[b, q] + c * Ns[6 * b + q, k]
+                            w[b, q] = w0[b, q] + c * Ns[6 * b + 3 + q, k]
+                    reuse = True
+                else:
+                    jj = it - 4 * nf - 1
+                    order, k, plus = 2 - jj // (2 * nu), (jj % (2 * nu)) // 2, jj % 2 == 0
+                    _copy2(v0, v)
+                    _copy2(w0, w)
+                    for i in range(nu):
+                        fd[0, i], fd[1, i], fd[2, i] = f0[i], df0[i], ddf0[i]
+                    fd[order, k] += eps if plus else -eps
+                    ok = _kinematics(nb, KNs, fd[0], fd[1], fd[2], kin1[0], kin1[1], kin1[2],
+                                     kin1[3], kin1[4], kin1[5], kwk)
+                    kin, f, df, ddf = kin1, fd[0], fd[1], fd[2]
+                    reuse = order > 0
+            elif job == FD_NEWTON:
+                if it == 0:
+                    _copy2(r0, r)
+                    _copy2(p0, p)
+                elif it <= nf:
+                    _column(nd, Ns, it - 1, x6)
+                    _move(nd, r0, p0, x6, eps, r, p)
+                    project = True
+                else:
+                    ok = _lu(Jm, piv, nf)
+                    for c in range(nf):
+                        zm[c] = -g0[c]
+                    if ok:
+                        _lu_solve(Jm, piv, nf, zm)
+                    big = 0.0
+                    for b in range(nd):
+                        for q in range(6):
+                            x = 0.0
+                            for c in range(nf):
+                                x += Ns[6 * b + q, c] * zm[c]
+                            x6[b, q] = x
+                            big = max(big, abs(x))
+                    # at most 0.5 m / 0.5 rad so that a poor start cannot throw the model away
+                    _move(nd, r0, p0, x6, min(1.0, 0.5 / max(big, 1e-300)), r, p)
+                    project, evaluate = True, False
+            else:
+                _copy2(r0, r)
+                _copy2(p0, p)
+                project, evaluate = True, False
+            # -- one call site each
+            if ok and project and nr:
+                ok = _project_positions(nd, nb, INs, CNs, r, p, v, w, kin, f, df, ddf, wk, ptol)
+            if ok and evaluate:
+                ok = _tangent_acc(nd, nb, INs, CNs, FEs, r, p, v, w, kin, f, df, ddf, wk, acc,
+                                  lam, reuse, Ns, job == FD_NEWTON, zp if plus else zm, pt_b,
+                                  pt_s, yp if plus else ym)
+            if not ok:
+                break
+            # -- what it gives
+            if job == FD_LINEAR and not plus:
+                if it < 2 * nf:
+                    for c in range(nf):
+                        Kh[c, k] = -(zp[c] - zm[c]) / h2
+                    for q in range(npt):
+                        for i in range(3):
+                            Dz[q, i, k] = (yp[q, i] - ym[q, i]) / h2
+                elif it <= 4 * nf:
+                    for c in range(nf):
+                        Ch[c, k] = -(zp[c] - zm[c]) / h2
+                    for q in range(npt):
+                        for i in range(3):
+                            Dv[q, i, k] = (yp[q, i] - ym[q, i]) / h2
+                else:
+                    order = 2 - (it - 4 * nf - 1) // (2 * nu)
+                    for c in range(nf):
+                        Bh[order, c, k] = (zp[c] - zm[c]) / h2
+                    for q in range(npt):
+                        for i in range(3):
+                            Du[q, order, i, k] = (yp[q, i] - ym[q, i]) / h2
+            elif job == FD_NEWTON and it == 0:
+                for c in range(nf):
+                    g0[c] = zp[c]
+                    rs = max(rs, abs(zp[c]))
+                rs /= scale[s]
+                if rs < tol:  # converged: the positions stay as they are (r, p = r0, p0)
+                    break
+            elif job == FD_NEWTON and it <= nf:
+                for c in range(nf):
+                    Jm[c, it - 1] = (zp[c] - g0[c]) / eps
+        if ok and job != FD_LINEAR:
+            _copy2(r, r0)
+            _copy2(p, p0)
+            if nr:
+                # the last rows evaluated in wk are those of the final positions (the
+                # projection, or the accelerations of a converged sample)
+                _dense_c(nd, wk, Cd[s])
+        res[s] = rs
+        status[s] = 0 if ok else 1
 
 
 # ---------------------------------------------------------------------------------------
