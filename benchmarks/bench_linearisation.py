@@ -4,10 +4,18 @@ compiled ones (issue 5), per sample, on batches of the reference vehicle.
 Prints, for batches of 64 and 256 samples of the study's uncertain vehicle (its default
 study file, level 1), the time per sample of ``static_equilibrium`` and ``linearize`` by the
 numpy path (``kernel="numpy"``, the oracle) and by the compiled one (``kernel="numba"``,
-the default), side by side with their ratio; the study's ``affine_linear_model`` (the two,
-plus its damping slopes, which are numpy force evaluations of the study itself); and the
-largest difference of M, K, C, B between the two paths, each from its own equilibrium,
-relative to the largest entry.
+the default), side by side with their ratio; the velocity columns alone
+(``velocity_only=True``); the study's ``affine_linear_model`` (the two, plus its damping
+slopes, which are numpy force evaluations of the study itself); and the largest difference
+of M, K, C, B between the two paths, each from its own equilibrium, relative to the largest
+entry.
+
+Then the damping slopes (issue 5): the study's present ones (numpy force evaluations at the
+34 unit tangent velocities for 3 bound models), the same from two velocity-only
+linearisations of the models with d3 or d5 raised (step 1 m/s: exact, linearize's notes),
+and the closed form ``damping_derivatives``, with their largest difference from the present
+ones; and ``affine_linear_model`` with the closed-form slopes (a local copy of the study's,
+which passes its bound model on instead of binding it again).
 
     .venv/bin/python benchmarks/bench_linearisation.py [--batches 64 256] [--threads 1]
 
@@ -29,8 +37,12 @@ import numpy as np
 from _common import machine_note
 
 from robustmbs import multibody as mb
+from robustmbs.multibody import damping_derivatives
 from robustmbs.study import default_config
 from robustmbs.study._problem import (
+    POINTS,
+    _damping_slopes,
+    _vertical,
     _zero_inputs,
     affine_linear_model,
     apply_design,
@@ -47,6 +59,61 @@ def best_of(fn, repeat: int) -> tuple[float, object]:
         out = fn()
         best = min(best, time.perf_counter() - t0)
     return best, out
+
+
+def closed_form_slopes(veh, bm: mb.BoundModel, base: mb.LinearModel) -> tuple:
+    """``(C3, Dv3), (C5, Dv5)`` as the study's ``_damping_slopes`` returns them, in closed
+    form (``damping_derivatives``)."""
+    groups = {"d3": [(n, 2) for n in veh.suspension_dampers],
+              "d5": [(n, 2) for n in veh.seat_dampers]}
+    pts = {p: veh.observation_points[p] for p in POINTS}
+    der = damping_derivatives(bm, base, groups, points=pts)
+    return tuple((der[j].C, np.stack([der[j].outputs[p][:, 2] for p in POINTS], axis=1))
+                 for j in ("d3", "d5"))
+
+
+def velocity_slopes(cfg, asm, params: mb.Parameters, d_ref: np.ndarray, eq: mb.Equilibrium,
+                    base: mb.LinearModel, h: float = 1000.0) -> tuple:
+    """The same by differencing velocity-only linearisations (step 1 m/s) in d3 and d5."""
+    pts = build_vehicle(cfg)[0].observation_points
+    lins = []
+    for j in (None, 0, 1):
+        dj = d_ref.copy()
+        if j is not None:
+            dj[j] += h
+        pj = params.copy()
+        apply_design(cfg, pj, dj)
+        bm = asm.bind(pj, inputs=_zero_inputs(asm), validate=False)
+        lins.append(mb.linearize(bm, equilibrium=eq, points=pts, basis=base.basis,
+                                 velocity_only=True, eps=1.0))
+    Dv = [np.stack([lm.outputs[p][1][:, 2] for p in POINTS], axis=1) for lm in lins]
+    return tuple(((lins[1 + j].C - lins[0].C) / h, (Dv[1 + j] - Dv[0]) / h) for j in range(2))
+
+
+def affine_closed_form(cfg, params: mb.Parameters, d_ref: np.ndarray) -> dict:
+    """``affine_linear_model``'s arrays with the closed-form slopes (a local copy)."""
+    veh, asm = build_vehicle(cfg)
+    apply_design(cfg, params, d_ref)
+    bm = asm.bind(params, inputs=_zero_inputs(asm))
+    eq = mb.static_equilibrium(bm)
+    base = mb.linearize(bm, equilibrium=eq, points=veh.observation_points)
+    Dz, Dv0, D = _vertical(base)
+    out = {"M": base.M, "K": base.K, "C0": base.C, "B": base.B, "Dz": Dz, "Dv0": Dv0, "D": D}
+    for key, (Cj, Dvj) in zip(("3", "5"), closed_form_slopes(veh, bm, base), strict=True):
+        out["C" + key], out["Dv" + key] = Cj, Dvj
+    return out
+
+
+def _slope_diff(a: tuple, b: tuple) -> str:
+    """Largest difference of each slope relative to the largest entry of the present one."""
+    out = []
+    for j, key in enumerate(("3", "5")):
+        for m, name in enumerate(("C", "Dv")):
+            ref = np.max(np.abs(a[j][m]))
+            diff = np.max(np.abs(a[j][m] - b[j][m]))
+            out.append(f"{name}{key} {diff / ref if ref > 0 else diff:.1e}"
+                       + ("" if ref > 0 else " (abs.; zero)"))
+    return ", ".join(out)
 
 
 def main() -> None:
@@ -82,9 +149,22 @@ def main() -> None:
                                args.repeat)
         t_lin_k, lin_k = best_of(lambda bm=bm, eq=eq_k: mb.linearize(
             bm, equilibrium=eq, points=pts, threads=args.threads), args.repeat)
+        t_vel_n, _ = best_of(lambda bm=bm, eq=eq_n: mb.linearize(
+            bm, equilibrium=eq, points=pts, velocity_only=True, kernel="numpy"), 1)
+        t_vel_k, _ = best_of(lambda bm=bm, eq=eq_k, N=lin_k.basis: mb.linearize(
+            bm, equilibrium=eq, points=pts, basis=N, velocity_only=True, threads=args.threads),
+            args.repeat)
         params = sample_parameters(cfg, np.arange(S), 1.0)
         t_aff, _ = best_of(lambda p=params: affine_linear_model(cfg, p, d_init), args.repeat)
         t_slopes = max(t_aff - t_eq_k - t_lin_k, 0.0)
+        t_aff_c, _ = best_of(lambda p=params: affine_closed_form(cfg, p, d_init), args.repeat)
+        apply_design(cfg, params, d_init)
+        t_sl_old, sl_old = best_of(lambda p=params, eq=eq_k, b=lin_k: _damping_slopes(
+            cfg, p, d_init, eq, b, pts), args.repeat)
+        t_sl_vel, sl_vel = best_of(lambda p=params, eq=eq_k, b=lin_k: velocity_slopes(
+            cfg, asm, p, d_init, eq, b), args.repeat)
+        t_sl_cf, sl_cf = best_of(lambda bm=bm, b=lin_k: closed_form_slopes(veh, bm, b),
+                                 args.repeat)
 
         def row(name: str, tn: float, tk: float, S: int = S) -> None:
             print(f"  {name:34s} {1e3 * tn / S:9.2f} {1e3 * tk / S:9.2f} {tn / tk:7.1f}x")
@@ -93,6 +173,7 @@ def main() -> None:
         row("static_equilibrium", t_eq_n, t_eq_k)
         row("linearize", t_lin_n, t_lin_k)
         row("both", t_eq_n + t_lin_n, t_eq_k + t_lin_k)
+        row("linearize(velocity_only=True)", t_vel_n, t_vel_k)
         row("affine_linear_model (study) *", t_eq_n + t_lin_n + t_slopes, t_aff)
         print(f"    * its numpy column estimated: numpy 'both' + the study's damping slopes "
               f"({1e3 * t_slopes / S:.2f} ms/sample, numpy force evaluations)")
@@ -103,6 +184,13 @@ def main() -> None:
         dr = np.max(np.abs(eq_k.state.r - eq_n.state.r))
         print(f"  max relative difference, compiled vs numpy: {', '.join(diffs)}; "
               f"equilibrium positions {dr:.1e} m; iterations {eq_k.iterations} and {eq_n.iterations}")
+        print(f"  damping slopes [ms/sample]: present {1e3 * t_sl_old / S:.3f}; two velocity-only "
+              f"linearisations {1e3 * t_sl_vel / S:.3f} ({t_sl_old / t_sl_vel:.1f}x); closed form "
+              f"{1e3 * t_sl_cf / S:.4f} ({t_sl_old / t_sl_cf:.0f}x)")
+        print(f"    vs present: velocity-only {_slope_diff(sl_old, sl_vel)}")
+        print(f"    vs present: closed form   {_slope_diff(sl_old, sl_cf)}")
+        print(f"  affine_linear_model [ms/sample]: present {1e3 * t_aff / S:.2f}, with the "
+              f"closed-form slopes {1e3 * t_aff_c / S:.2f} ({t_aff / t_aff_c:.1f}x)")
 
 
 if __name__ == "__main__":

@@ -5,8 +5,10 @@ its :func:`static_equilibrium` and :func:`linearize` it about an equilibrium.
 """
 
 from robustmbs.multibody._analysis import (
+    DampingDerivative,
     Equilibrium,
     LinearModel,
+    damping_derivatives,
     linearize,
     static_equilibrium,
 )
@@ -37,6 +39,7 @@ __all__ = [
     "BoundModel",
     "BushingSpringDamper",
     "CartesianSpringDamper",
+    "DampingDerivative",
     "Driving",
     "Equilibrium",
     "Fixed",
@@ -53,6 +56,7 @@ __all__ = [
     "Spherical",
     "SpringDamper",
     "State",
+    "damping_derivatives",
     "linearize",
     "simulate",
     "static_equilibrium",

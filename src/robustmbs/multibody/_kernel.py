@@ -1073,15 +1073,16 @@ def _batch_chunk(s0, s1, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, acc, step0, nc,
 # Compile time shaped the layout. Every compiled function links in, optimises again and
 # compiles to machine code everything it calls, so each level of functions between an
 # entry point and the equations of motion costs their compile time once more, and so does
-# every entry point. Hence one entry point for the three jobs (:func:`_fd_batch`), allocating
+# every entry point. Hence one entry point for the four jobs (:func:`_fd_batch`), allocating
 # nothing (the caller's work arrays), its passes in one loop with one call site of the
 # projection and one of the accelerations, and its two helpers around them inlined by
 # numba (``inline="always"``). Measured for the first call in a fresh environment (two
 # loaded cores): 36 s with an entry point per job and a compiled per-sample level, 16 s
 # this way, 8 s when the RK4 kernel is already compiled (it shares the equations of motion).
 _JIT_INLINE = {**_JIT_LOOP, "inline": "always"}
-#: Jobs of :func:`_fd_batch`: project the positions, one Newton step, linearise.
-FD_PROJECT, FD_NEWTON, FD_LINEAR = 0, 1, 2
+#: Jobs of :func:`_fd_batch`: project the positions, one Newton step, linearise, linearise
+#: the velocities alone (the passes of FD_LINEAR that give C and the outputs' Dv).
+FD_PROJECT, FD_NEWTON, FD_LINEAR, FD_VELOCITY = 0, 1, 2, 3
 
 
 @numba.njit(**_JIT_LOOP)
@@ -1203,6 +1204,9 @@ def _fd_batch(s0, s1, job, nd, nb, IN, CN, KN, FE, st0, N, drv, num, pts, out, C
     ``st0 = (r0, p0, v0, w0)``, into ``out = (Kh, Ch, Bh, Dz, Dv, Du)``: Kh, Ch (S, n_f,
     n_f) = -dz''/dz, -dz''/dz'; Bh (S, 3, n_f, n_u) = dz''/d(u, u', u''); Dz, Dv (S, n_pts,
     3, n_f) and Du (S, n_pts, 3, 3, n_u) of the points ``pts = (body, local point)``.
+    ``FD_VELOCITY``: the passes of FD_LINEAR at the positions (r0, p0) alone (one to
+    factorise ``C M^-1 C^T``, then the 2 n_f velocity columns), which fill Ch and Dv only
+    (the other arrays of ``out`` may be empty) with the same values as FD_LINEAR.
     ``FD_NEWTON``: one Newton step of ``_analysis.static_equilibrium`` at zero velocity, in
     place on (r0, p0): the residual ``res = max |N^T M a| / scale`` and, where it is not
     below tol, the forward-difference Jacobian (step eps), the step (at most 0.5 m /
@@ -1230,11 +1234,15 @@ def _fd_batch(s0, s1, job, nd, nb, IN, CN, KN, FE, st0, N, drv, num, pts, out, C
      dR) = work
     nr, nf, nu, npt = ctyp.shape[0], N.shape[2], F0.shape[1], pt_b.shape[0]
     h2 = 2.0 * eps
+    lin = job == FD_LINEAR or job == FD_VELOCITY
+    first = 2 * nf if job == FD_VELOCITY else 0
     if job == FD_LINEAR:
         # positions (2 n_f); (r0, p0) once, whose factorised C M^-1 C^T (a function of the
         # positions alone) then serves the velocities (2 n_f) and the drivers' u'' and u'
         # (4 n_u: the massless bodies' positions do not move); u last (2 n_u)
         n_pass = 4 * nf + 1 + 6 * nu
+    elif job == FD_VELOCITY:
+        n_pass = 4 * nf + 1  # passes first = 2 n_f (r0, p0) to 4 n_f of FD_LINEAR
     elif job == FD_NEWTON:
         n_pass = nf + 2  # the residual, the Jacobian's columns, the step
     else:
@@ -1255,12 +1263,12 @@ def _fd_batch(s0, s1, job, nd, nb, IN, CN, KN, FE, st0, N, drv, num, pts, out, C
         _copy2(v0, v)
         _copy2(w0, w)
         rs = 0.0 if ok else np.inf
-        for it in range(n_pass if ok else 0):
+        for it in range(first, n_pass if ok else first):
             kin, f, df, ddf = kin0, f0, df0, ddf0
             reuse, project, evaluate, plus = False, False, True, True
             k = 0
             # -- the state of this pass
-            if job == FD_LINEAR:
+            if lin:
                 if it < 2 * nf:
                     k, plus = it // 2, it % 2 == 0
                     _column(nd, Ns, k, x6)
@@ -1328,7 +1336,7 @@ def _fd_batch(s0, s1, job, nd, nb, IN, CN, KN, FE, st0, N, drv, num, pts, out, C
             if not ok:
                 break
             # -- what it gives
-            if job == FD_LINEAR and not plus:
+            if lin and not plus:
                 if it < 2 * nf:
                     for c in range(nf):
                         Kh[c, k] = -(zp[c] - zm[c]) / h2
@@ -1358,7 +1366,7 @@ def _fd_batch(s0, s1, job, nd, nb, IN, CN, KN, FE, st0, N, drv, num, pts, out, C
             elif job == FD_NEWTON and it <= nf:
                 for c in range(nf):
                     Jm[c, it - 1] = (zp[c] - g0[c]) / eps
-        if ok and job != FD_LINEAR:
+        if ok and not lin:
             _copy2(r, r0)
             _copy2(p, p0)
             if nr:

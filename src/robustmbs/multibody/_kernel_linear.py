@@ -21,6 +21,10 @@ The two paths differ by the round-off of the evaluations, which the differences 
 test_linearize_fast.py). One saving the numpy path does not make: the velocity and
 driver-rate columns, at the equilibrium positions, reuse one factorisation of
 ``C M^-1 C^T`` (a function of the positions alone), which leaves their values unchanged.
+The velocity columns alone (``linearize(velocity_only=True)``, job ``FD_VELOCITY``) are
+those passes of the full job and nothing else: ``2 n_f + 1`` evaluations, no projection,
+the same values bitwise (0.25 ms per vehicle sample in the kernel, 0.4 ms with the numpy
+set-up of ``linearize``).
 
 A sample's result does not depend on its batch or the threads: each sample is computed
 alone.
@@ -118,7 +122,7 @@ def _run(bm: Any, packed: tuple, job: int, r0: np.ndarray, p0: np.ndarray, v0: n
 
 def linear_columns(bm: Any, st0: Any, N: np.ndarray, drive0: tuple[np.ndarray, ...],
                    eps: float, points: list, *, tol: float = 1e-10, threads: int = 1,
-                   ) -> tuple[np.ndarray, ...] | None:
+                   velocity_only: bool = False) -> tuple[np.ndarray, ...] | None:
     """The central differences of ``linearize`` for every sample, compiled.
 
     Parameters
@@ -139,6 +143,9 @@ def linear_columns(bm: Any, st0: Any, N: np.ndarray, drive0: tuple[np.ndarray, .
         Position-projection tolerance of the perturbed states [m].
     threads : int
         Threads over disjoint sample ranges.
+    velocity_only : bool
+        Only the velocity columns (``Ch`` and ``Dv``: ``2 n_f + 1`` evaluations per
+        sample, no projection, the values of the full job); the other arrays are NaN.
 
     Returns
     -------
@@ -151,9 +158,13 @@ def linear_columns(bm: Any, st0: Any, N: np.ndarray, drive0: tuple[np.ndarray, .
     """
     S = bm.n_samples
     nf, nu, npt = N.shape[-1], len(bm.motions), len(points)
-    out = (np.zeros((S, nf, nf)), np.zeros((S, nf, nf)), np.zeros((S, 3, nf, nu)),
-           np.zeros((S, npt, 3, nf)), np.zeros((S, npt, 3, nf)), np.zeros((S, npt, 3, 3, nu)))
-    _, status = _run(bm, _pack(bm), _kernel.FD_LINEAR, *(_f64(x) for x in (st0.r, st0.p, st0.v, st0.w)),
+    # the arrays a job leaves alone keep their layout (another one would compile again)
+    skip = np.full if velocity_only else (lambda shape, _: np.zeros(shape))
+    out = (skip((S, nf, nf), np.nan), np.zeros((S, nf, nf)), skip((S, 3, nf, nu), np.nan),
+           skip((S, npt, 3, nf), np.nan), np.zeros((S, npt, 3, nf)),
+           skip((S, npt, 3, 3, nu), np.nan))
+    job = _kernel.FD_VELOCITY if velocity_only else _kernel.FD_LINEAR
+    _, status = _run(bm, _pack(bm), job, *(_f64(x) for x in (st0.r, st0.p, st0.v, st0.w)),
                      N, _drive(drive0), eps=eps, ptol=tol, points=points, out=out, threads=threads)
     if np.any(status):
         return None
