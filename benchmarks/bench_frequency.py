@@ -1,15 +1,27 @@
-"""The frequency path of the study: one design x 1000 samples, after the one-off linearisation.
+"""The frequency path of the study: G straight from the modal form, against the PSD path.
 
-Prints the linearisation's cost per sample (a one-off: each sample is linearised once, at
-d_init, and every design reuses it through the affine damping slopes), the time of one
-design x N samples by the library (robustmbs.solvers.transfer_functions, 1 and 2 threads)
-and by the study's pre-optimisation copy kept below (``baseline_response_psd``), their ratio,
-and the convergence of Eq. (7) with the size of the frequency grid.
+Prints, in one run:
+
+1. the linearisation's cost per sample (a one-off: each sample is linearised once, at
+   d_init, and every design reuses it through the affine damping slopes);
+2. one design x N samples by the present path kept below as the baseline
+   (``baseline_performance``: the PSDs of ``response_psd`` on the former 402-point log grid,
+   then ``weighted_rms``, the trapezoid) and by ``RideComfortProblem.performance_batch``
+   (``robustmbs.solvers.weighted_output_power``), on 1 and 2 threads, their ratio and how
+   far apart their G are (the baseline's quadrature error);
+3. the eigendecomposition alone (LAPACK dgeev per sample), the floor of the new path;
+4. the 21 x 21 cost map x 500 samples: the baseline's rank-update path extrapolated from
+   one d5 column, the new grouped path measured (``--map-samples``);
+5. the family (``OutputPowerFamily``): the build per sample and the cost per further scale;
+6. the convergence of Eq. (7) with the number of nodes: the former trapezoid on the log grid
+   and the new Gauss-Legendre rule, against a 12 800-node reference, at d_init and the four
+   corners of the box.
 
     .venv/bin/python benchmarks/bench_frequency.py [--samples 1000] [--linearise 64]
+        [--map-samples 500] [--quad-samples 64]
 
-The linearised samples are tiled to N (the frequency path's cost does not depend on which
-samples they are). Not a test; a shared, loaded machine gives noisy numbers (printed with it).
+The linearised samples are tiled to N (the cost does not depend on which samples they are).
+Not a test; a shared, loaded machine gives noisy numbers (its load is printed).
 """
 
 from __future__ import annotations
@@ -28,57 +40,35 @@ import numpy as np
 from _common import machine_note
 
 from robustmbs.comfort import weighted_rms
-from robustmbs.stochastic import IsoRoad
+from robustmbs.solvers import OutputPowerFamily
+from robustmbs.solvers import _power_kernels as kernels
 from robustmbs.study import calibrate_speed, default_config
 from robustmbs.study._problem import (
+    LinearBank,
+    RideComfortProblem,
     affine_linear_model,
-    frequency_grid,
+    iso_road,
     response_psd,
     sample_parameters,
 )
 
 
-def baseline_response_psd(arrays, d_ref, ds, f, *, speed, wheelbase, road):
-    """The study's frequency path before this work (its own modal copy, one design at a time,
-    all three input orders, full inverse of the eigenvectors), kept for the side-by-side."""
-    ds = np.atleast_2d(np.asarray(ds, dtype=float))
-    dd = ds - np.asarray(d_ref, float)
-    w = 2.0 * np.pi * np.asarray(f, float)
-    M, K, B = arrays["M"], arrays["K"], arrays["B"]
-    S, n = M.shape[0], M.shape[-1]
-    Minv = np.linalg.inv(M)
-    MB = [np.concatenate([np.zeros_like(B[:, k]), Minv @ B[:, k]], axis=1) if np.any(B[:, k]) else None
-          for k in range(3)]
-    Sr = road.psd_temporal(np.asarray(f, float), speed)
-    shift = np.exp(-1j * w * (wheelbase / speed))
-    out = np.empty((ds.shape[0], S, 2, w.size))
-    for j in range(ds.shape[0]):
-        C = arrays["C0"] + dd[j, 0] * arrays["C3"] + dd[j, 1] * arrays["C5"]
-        Dv = arrays["Dv0"] + dd[j, 0] * arrays["Dv3"] + dd[j, 1] * arrays["Dv5"]
-        A = np.zeros((S, 2 * n, 2 * n))
-        A[:, :n, n:] = np.eye(n)
-        A[:, n:, :n] = -Minv @ K
-        A[:, n:, n:] = -Minv @ C
-        Cy = np.concatenate([arrays["Dz"], Dv], axis=2)
-        lam, V = np.linalg.eig(A)
-        Vi = np.linalg.inv(V)
-        L = Cy @ V
-        R = [None if b is None else Vi @ b for b in MB]
-        H = np.zeros((S, w.size, 2, 4), complex)
-        s = 1j * w
-        for c in range(0, w.size, 64):
-            sc = s[c : c + 64]
-            r = 1.0 / (sc[None, :, None] - lam[:, None, :])
-            Lr = L[:, None, :, :] * r[:, :, None, :]
-            for k, Rk in enumerate(R):
-                if Rk is not None:
-                    H[:, c : c + 64] += (sc[None, :, None, None] ** k) * (Lr @ Rk[:, None])
-        sw = 1j * w[None, :, None, None]
-        H = H + arrays["D"][:, None, 0] + sw * arrays["D"][:, None, 1] + sw**2 * arrays["D"][:, None, 2]
-        left = H[..., 0] + H[..., 2] * shift[None, :, None]
-        right = H[..., 1] + H[..., 3] * shift[None, :, None]
-        out[j] = np.moveaxis((np.abs(left) ** 2 + np.abs(right) ** 2) * Sr[None, :, None], 1, 2)
-    return out
+def baseline_grid(cfg, speed: float, n: int | None = None) -> np.ndarray:
+    """The Eq. (7) grid before this work: log-spaced over the comfort band, with the top of the
+    road band as a node (the road PSD drops to 0 there)."""
+    lo, hi = cfg.solver.band
+    f = np.geomspace(lo, hi, cfg.solver.n_frequencies if n is None else n)
+    top = iso_road(cfg).frequency_band(speed)[1]
+    if lo < top < hi:
+        f = np.union1d(f, [top, top * (1.0 + 1e-9)])
+    return f
+
+
+def baseline_performance(cfg, arrays, d_ref, ds, f, *, speed, road, threads=1, rank_update=False):
+    """G (n_designs, S, 2) by the path before this work: PSD arrays, then the trapezoid."""
+    S = response_psd(arrays, d_ref, ds, f, speed=speed, wheelbase=2.7, road=road, threads=threads,
+                     rank_update=rank_update)
+    return weighted_rms(f, S, kind="Wk", band=cfg.solver.band)
 
 
 def best_of(fn, repeat: int = 3) -> float:
@@ -90,17 +80,26 @@ def best_of(fn, repeat: int = 3) -> float:
     return min(times)
 
 
+def tiled(arrays, n):
+    reps = -(-n // next(iter(arrays.values())).shape[0])
+    return {k: np.concatenate([v] * reps)[:n] for k, v in arrays.items()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1000)
     ap.add_argument("--linearise", type=int, default=64, help="samples actually linearised (then tiled)")
+    ap.add_argument("--map-samples", type=int, default=500)
+    ap.add_argument("--quad-samples", type=int, default=64, help="samples of the convergence table")
     args = ap.parse_args()
     cfg = default_config()
     print(machine_note())
+    print(f"BLAS threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
     speed, _ = calibrate_speed(cfg)
-    road, L = IsoRoad(cfg.road.road_class), 2.7
+    road = iso_road(cfg)
     d_init = np.asarray(cfg.design.d_init)
 
+    # 1. the one-off linearisation
     affine_linear_model(cfg, sample_parameters(cfg, [0], 1.0), d_init)  # warm caches
     params = sample_parameters(cfg, np.arange(args.linearise), 1.0)
     t0 = time.perf_counter()
@@ -109,43 +108,113 @@ def main() -> None:
     print(f"linearisation (one-off per sample, batch of {args.linearise}): {t_lin:.2f} s, "
           f"{1e3 * t_lin / args.linearise:.1f} ms/sample -> {t_lin / args.linearise * args.samples:.1f} s "
           f"for {args.samples} samples on one core")
-    reps = -(-args.samples // args.linearise)
-    bank = {k: np.concatenate([v] * reps)[: args.samples] for k, v in arrays.items()}
 
-    f = frequency_grid(cfg, speed)
-    kw = {"speed": speed, "wheelbase": L, "road": road}
-    d = [d_init]
-    print(f"BLAS threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
-    t_base = best_of(lambda: baseline_response_psd(bank, d_init, d, f, **kw), 2)
-    t_new1 = best_of(lambda: response_psd(bank, d_init, d, f, threads=1, **kw))
-    t_new2 = best_of(lambda: response_psd(bank, d_init, d, f, threads=2, **kw))
-    a = baseline_response_psd(bank, d_init, d, f, **kw)
-    b = response_psd(bank, d_init, d, f, threads=2, **kw)
-    print(f"frequency path, 1 design x {args.samples} samples x {f.size} frequencies:")
-    print(f"  baseline (study's own modal copy) {t_base:.2f} s")
-    print(f"  robustmbs.solvers, 1 thread       {t_new1:.2f} s   ({t_base / t_new1:.2f}x)")
-    print(f"  robustmbs.solvers, 2 threads      {t_new2:.2f} s   ({t_base / t_new2:.2f}x)")
-    print(f"  max |new - baseline| / max = {np.max(np.abs(a - b)) / np.max(a):.1e}")
-    print(f"  per (design, sample): {1e3 * t_new1 / args.samples:.2f} ms on one core; a 21 x 21 map x 500 "
-          f"samples is {441 * 500 * t_new1 / args.samples / 2:.0f} s on two")
+    # 2. one design x N samples
+    N = args.samples
+    bank_arrays = tiled(arrays, N)
+    bank = LinearBank(bank_arrays, np.ones(N, bool), tuple(d_init))
+    probs = {t: RideComfortProblem(cfg, speed=speed, bank=lambda level: bank, n_samples=N, threads=t)
+             for t in (1, 2)}
+    f_old = baseline_grid(cfg, speed)
+    d = d_init[None]
+    kw = {"speed": speed, "road": road}
+    probs[1].performance_batch(d[:, :], 1.0)  # compile / load the kernels
+    t_old = {t: best_of(lambda t=t: baseline_performance(cfg, bank_arrays, d_init, d, f_old, threads=t, **kw), 2)
+             for t in (1, 2)}
+    t_new = {t: best_of(lambda t=t: probs[t].performance_batch(d, 1.0)) for t in (1, 2)}
+    G_old = baseline_performance(cfg, bank_arrays, d_init, d, f_old, threads=2, **kw)
+    G_new, _ = probs[2].performance_batch(d, 1.0)
+    print(f"\n1 design x {N} samples (G1, G2 of every sample, after the linearisation):")
+    print(f"  baseline: PSDs on {f_old.size} log-spaced points + trapezoid, 1 thread  {t_old[1]:.2f} s")
+    print(f"  baseline,                                             2 threads {t_old[2]:.2f} s")
+    print(f"  new: weighted_output_power, {probs[1].f.size}-node Gauss-Legendre, 1 thread {t_new[1]:.2f} s "
+          f"({t_old[1] / t_new[1]:.1f}x)")
+    print(f"  new,                                                  2 threads {t_new[2]:.2f} s "
+          f"({t_old[2] / t_new[2]:.1f}x)")
+    print(f"  max |G_new / G_baseline - 1| = {np.max(np.abs(G_new / G_old - 1)):.1e} (the baseline's "
+          f"trapezoid error, see 6.)")
 
-    # Eq. (7) against the grid size, at the corners of the box and d_init (the least damped
-    # corner has the sharpest peaks): reference, a 12 800-point grid.
+    # 3. the floor: the eigendecomposition alone
+    M, K, C = bank_arrays["M"][:256], bank_arrays["K"][:256], bank_arrays["C0"][:256]
+    n = M.shape[-1]
+    Minv = np.linalg.inv(M)
+    A = np.zeros((M.shape[0], 2 * n, 2 * n))
+    A[:, :n, n:] = np.eye(n)
+    A[:, n:, :n] = -Minv @ K
+    A[:, n:, n:] = -Minv @ C
+    AT = np.ascontiguousarray(np.swapaxes(A, 1, 2))
+
+    def eigs():
+        for a in AT:
+            kernels._dgeev(a.copy(), kernels.DGEEV)
+
+    eigs()
+    t_eig = best_of(eigs) / AT.shape[0]
+    print(f"  floor: LAPACK dgeev of the {2 * n} x {2 * n} state matrix alone, {1e3 * t_eig:.2f} ms/sample "
+          f"-> {t_eig * N:.2f} s on 1 thread, {t_eig * N / 2:.2f} s on 2 ideally")
+
+    # 4. the cost map, 21 x 21 designs x S samples
+    S_map = args.map_samples
+    box = cfg.design.box
+    d3s, d5s = np.linspace(box.lower[0], box.upper[0], 21), np.linspace(box.lower[1], box.upper[1], 21)
+    grid = np.stack([g.ravel() for g in np.meshgrid(d3s, d5s, indexing="ij")], -1)
+    sub = tiled(arrays, S_map)
+    col = grid[grid[:, 1] == d5s[0]]
+    S_col = min(S_map, 64)
+    t_col = best_of(lambda: baseline_performance(cfg, tiled(arrays, S_col), d_init, col, f_old, threads=2,
+                                                 rank_update=True, **kw), 1)
+    t_map_old = t_col * 21 * S_map / S_col
+    bank_map = LinearBank(sub, np.ones(S_map, bool), tuple(d_init))
+    pm = RideComfortProblem(cfg, speed=speed, bank=lambda level: bank_map, n_samples=S_map, threads=2)
+    t0, c0 = time.perf_counter(), time.process_time()
+    G_map, _ = pm.performance_batch(grid, 1.0, rank_update=True)
+    t_map_new, c_map_new = time.perf_counter() - t0, time.process_time() - c0
+    G_chk = baseline_performance(cfg, tiled(arrays, S_col), d_init, col, f_old, threads=2, rank_update=True, **kw)
+    print(f"\ncost map 21 x 21 designs x {S_map} samples, 2 threads:")
+    print(f"  baseline (PSDs, rank-4 updates): {t_map_old:.0f} s (extrapolated from one d5 column x {S_col} "
+          f"samples, {t_col:.2f} s)")
+    print(f"  new (OutputPowerFamily per d5):  {t_map_new:.1f} s measured ({t_map_old / t_map_new:.0f}x), "
+          f"{c_map_new:.1f} s of CPU (two free cores: {c_map_new / 2:.1f} s); the eigendecompositions "
+          f"alone {21 * S_map * t_eig:.1f} s of CPU")
+    print(f"  max |G_new / G_baseline - 1| on that column: "
+          f"{np.max(np.abs(G_map[grid[:, 1] == d5s[0], :S_col] / G_chk - 1)):.1e}")
+
+    # 5. the family: build per sample, then each further scale
+    fam_S = min(S_map, 256)
+    fa = tiled(arrays, fam_S)
+    dd5 = 669.0 - d_init[1]
+    fam_args = (fa["M"], fa["C0"] + dd5 * fa["C5"], fa["K"], fa["B"], fa["Dz"], fa["Dv0"] + dd5 * fa["Dv5"],
+                fa["D"], pm.f, pm.weights, pm.mixing)
+    scales = np.linspace(200.0, 4000.0, 21) - d_init[0]
+    for thr in (1, 2):
+        t_build = best_of(lambda thr=thr: OutputPowerFamily(*fam_args, dC=fa["C3"], dDv=fa["Dv3"], threads=thr), 2)
+        fam = OutputPowerFamily(*fam_args, dC=fa["C3"], dDv=fa["Dv3"], threads=thr)
+        t_scale = best_of(lambda fam=fam: fam.power(scales)) / scales.size
+        print(f"  family at d5 = 669, {fam_S} samples, {thr} thread(s): build {1e3 * t_build / fam_S:.2f} ms/sample, "
+              f"each further d3 {1e6 * t_scale / fam_S:.1f} us/sample "
+              f"({t_build / t_scale:.0f} scales cost one build)")
+    print(f"  memory held: {fam.nbytes / fam_S / pm.f.size:.0f} bytes per sample and node -> "
+          f"{fam.nbytes / fam_S * 500 / 1e6:.0f} MB for 500 samples on {pm.f.size} nodes")
+
+    # 6. Eq. (7) against the number of nodes at the corners of the box and d_init
     corners = np.array([d_init, [200.0, 100.0], [200.0, 2000.0], [4000.0, 100.0], [4000.0, 2000.0]])
-    sub = {k: v[:16] for k, v in arrays.items()}
+    qa = tiled(arrays, min(args.quad_samples, args.linearise))
+    qbank = LinearBank(qa, np.ones(qa["M"].shape[0], bool), tuple(d_init))
 
-    def G(n: int) -> np.ndarray:
-        c = cfg.with_changes("solver", n_frequencies=n)
-        ff = frequency_grid(c, speed)
-        return weighted_rms(ff, response_psd(sub, d_init, corners, ff, **kw), kind="Wk", band=cfg.solver.band)
+    def G_new_rule(nodes: int) -> np.ndarray:
+        p = RideComfortProblem(cfg.with_changes("solver", n_frequencies=nodes), speed=speed,
+                               bank=lambda level: qbank, n_samples=qbank.n_samples, threads=2)
+        return p.performance_batch(corners, 1.0)[0]
 
-    ref = G(12800)
-    print("Eq. (7) on a log grid over [0.5, 80] Hz: max relative error of G over 16 samples x "
-          "(d_init and the 4 corners), against 12 800 points")
-    for n in (50, 100, 200, 400, 800, 1600):
-        t0 = time.perf_counter()
-        g = G(n)
-        print(f"  n_frequencies = {n:5d}: {np.max(np.abs(g / ref - 1)):.1e}  ({time.perf_counter() - t0:.2f} s)")
+    ref = G_new_rule(12800)
+    print(f"\nEq. (7): max relative error of G over {qbank.n_samples} samples x (d_init and the 4 corners) "
+          f"against 12 800 Gauss-Legendre nodes")
+    print("  nodes   trapezoid on the log grid   Gauss-Legendre in ln f (8 per panel, road band)")
+    for nodes in (160, 240, 320, 352, 384, 400, 480, 640, 800, 1600):
+        fo = baseline_grid(cfg, speed, nodes)
+        e_old = np.max(np.abs(baseline_performance(cfg, qa, d_init, corners, fo, threads=2, **kw) / ref - 1))
+        e_new = np.max(np.abs(G_new_rule(nodes) / ref - 1))
+        print(f"  {nodes:5d}   {e_old:.1e}                     {e_new:.1e}")
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ import pytest
 
 from robustmbs import multibody as mb
 from robustmbs.comfort import weighted_rms, weighting
+from robustmbs.errors import InputError
 from robustmbs.stochastic import IsoRoad, wheel_psd_matrix
 from robustmbs.stochastic._seeds import sample_generator
 from robustmbs.study import calibrate_speed, default_config, parameter_space
@@ -19,6 +20,7 @@ from robustmbs.study._problem import (
     apply_design,
     build_vehicle,
     frequency_grid,
+    frequency_rule,
     linear_model_at,
     response_psd,
     sample_parameters,
@@ -153,3 +155,97 @@ def test_agrees_with_the_solvers_layer_at_another_design(linearised):
     ref = psd_frequency_domain(lm, f, wheel_psd_matrix(ROAD, f, speed=6.0, wheelbase=2.7), list(POINTS)).psd
     got = response_psd(arrays, CFG.design.d_init, [d], f, speed=6.0, wheelbase=2.7, road=ROAD)[0]
     assert np.allclose(got, ref, rtol=1e-8, atol=1e-12 * np.max(ref))
+
+
+# -- the Eq. (7) rule and G straight from the modal form ----------------------------------------
+def test_frequency_rule_covers_the_road_band_inside_the_comfort_band():
+    # Reference: exact integrals. On [a, b] = [0.5, 2.83 V] Hz (the road PSD is zero above its
+    # band) the rule integrates smooth functions of ln f to rounding: int df = b - a and
+    # int f^-2 df = 1/a - 1/b, to 1e-12 relative (8-node Gauss-Legendre on panels 0.07 wide
+    # in ln f is exact far beyond that for these).
+    f, w = frequency_rule(CFG, 6.0)
+    a, b = 0.5, 2.83 * 6.0
+    assert f.size == 400 and np.all(np.diff(f) > 0) and np.all(w > 0)
+    assert a < f[0] and f[-1] < b
+    assert abs(w.sum() / (b - a) - 1) < 1e-12
+    assert abs(np.sum(w / f**2) / (1 / a - 1 / b) - 1) < 1e-12
+    np.testing.assert_array_equal(frequency_grid(CFG, 6.0), f)
+    # nodes rounded up to whole panels of 8
+    assert frequency_rule(CFG.with_changes("solver", n_frequencies=100), 6.0)[0].size == 104
+    # at 40 m/s the road band [0.44, 113] Hz covers the comfort band: the rule is [0.5, 80]
+    w40 = frequency_rule(CFG, 40.0)[1]
+    assert abs(w40.sum() / 79.5 - 1) < 1e-12
+    with pytest.raises(InputError, match=r"road band at speed 0.1 m/s.*must overlap the comfort band"):
+        frequency_rule(CFG, 0.1)
+
+
+def _fine_psd_path(arrays, ds, speed=6.0):
+    """G by the PSD path on a 12 800-point log grid and the trapezoid (the former method)."""
+    f = np.geomspace(0.5, 80.0, 12800)
+    top = ROAD.frequency_band(speed)[1]
+    f = np.union1d(f, [top, top * (1.0 + 1e-9)])
+    S = response_psd(arrays, CFG.design.d_init, ds, f, speed=speed, wheelbase=2.7, road=ROAD)
+    return weighted_rms(f, S, kind="Wk", band=(0.5, 80.0))
+
+
+def test_performance_batch_equals_the_psd_path(linearised):
+    # Reference: the former path (PSD arrays of response_psd, trapezoid of weighted_rms) on a
+    # 12 800-point grid, whose own error is ~3e-8 (2e-6 at 1600 points, second order). The new
+    # rule's error is 1.3e-6 at the least damped corner and 1e-12 at d_init (bench_frequency.py,
+    # 200 samples): tolerances 5e-6 at the corners, 1e-7 at d_init.
+    _, arrays, _ = linearised
+    ds = np.array([[2217.0, 318.0], [200.0, 100.0], [4000.0, 2000.0]])
+    bank = LinearBank(arrays, np.ones(2, bool), CFG.design.d_init)
+    prob = RideComfortProblem(CFG, speed=6.0, bank=lambda level: bank, n_samples=2)
+    G, ok = prob.performance_batch(ds)
+    ref = _fine_psd_path(arrays, ds)
+    assert ok.all() and G.shape == (3, 2, 2)
+    assert np.max(np.abs(G[0] / ref[0] - 1)) < 1e-7
+    assert np.max(np.abs(G / ref - 1)) < 5e-6
+    # more nodes converge on it: 12 800 Gauss-Legendre nodes agree with the fine trapezoid
+    # to the latter's error (1e-7)
+    fine = RideComfortProblem(CFG.with_changes("solver", n_frequencies=12800), speed=6.0,
+                              bank=lambda level: bank, n_samples=2)
+    assert np.max(np.abs(fine.performance_batch(ds)[0] / ref - 1)) < 1e-7
+
+
+def test_rank_update_and_line_equal_the_plain_path(linearised):
+    # Reference: the plain path (one eigendecomposition per design and sample). The grouped
+    # path (one per d5) and the line (one per d5, kept) are exact algebra of the same modal
+    # forms: rounding (seen 1e-13), asserted at 1e-10.
+    _, arrays, _ = linearised
+    bank = LinearBank(arrays, np.ones(2, bool), CFG.design.d_init)
+    prob = RideComfortProblem(CFG, speed=6.0, bank=lambda level: bank, n_samples=2, threads=2)
+    d3s, d5s = [200.0, 1500.0, 4000.0], [100.0, 669.0]
+    grid = np.array([[a, b] for a in d3s for b in d5s] + [[900.0, 333.0]])
+    G_plain, ok_plain = prob.performance_batch(grid)
+    G_rank, ok_rank = prob.performance_batch(grid, rank_update=True)
+    np.testing.assert_allclose(G_rank, G_plain, rtol=1e-10)
+    np.testing.assert_array_equal(ok_rank, ok_plain)
+    n0 = prob.n_evaluations
+    line = prob.line(669.0)
+    G_line, ok_line = line.G(d3s)
+    np.testing.assert_allclose(G_line, G_plain[grid[:, 1] == 669.0], rtol=1e-10)
+    assert ok_line.all() and prob.n_evaluations == n0 + 3
+    assert line.nbytes == 2 * prob.f.size * 392  # 24 complex + 1 real per sample and node
+    G_more, _ = line.G(2217.0)  # a further d3 at the same d5
+    np.testing.assert_allclose(G_more[0], prob.performance([2217.0, 669.0])[0], rtol=1e-10)
+    with pytest.raises(InputError, match=r"`d3s` must be a 1-D array of finite dampings"):
+        line.G([np.nan])
+
+
+def test_unstable_or_invalid_samples_are_not_ok(linearised):
+    # Failure is data: a sample whose linear model is unstable (negative damping) gets ok
+    # False and NaN G at every design, by both paths, and the line; the other sample is kept.
+    _, arrays, _ = linearised
+    bad = {k: v.copy() for k, v in arrays.items()}
+    for k in ("C0", "C3", "C5"):
+        bad[k][1] *= -1.0
+    bank = LinearBank(bad, np.ones(2, bool), CFG.design.d_init)
+    prob = RideComfortProblem(CFG, speed=6.0, bank=lambda level: bank, n_samples=2)
+    for G, ok in (prob.performance_batch([[2217.0, 318.0], [500.0, 318.0]], rank_update=rank)
+                  for rank in (False, True)):
+        assert ok.tolist() == [[True, False], [True, False]]
+        assert np.all(np.isnan(G[:, 1])) and np.all(G[:, 0] > 0)
+    G, ok = prob.line(318.0).G([2217.0])
+    assert ok.tolist() == [[True, False]] and np.isnan(G[0, 1]).all()

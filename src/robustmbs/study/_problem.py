@@ -3,9 +3,11 @@
 Two solvers answer "what is G = (G1, G2) for sample i at design d":
 
 - the frequency path (the map and the optimisation): each sample is linearised once about
-  its static equilibrium, and the response PSD of the vertical seat accelerations to the
-  road is ``H S H*`` on a frequency grid; G follows by Eq. (7). Exact for the linearised
-  model, no time integration, no periodogram noise.
+  its static equilibrium; G is Eq. (7) evaluated on the linearised model's transfer
+  functions by a quadrature (:func:`frequency_rule`), straight from the modal form
+  (:func:`robustmbs.solvers.weighted_output_power`). Exact for the linearised model but for
+  the quadrature (about 1e-6 relative at the least damped corner of the box, 1e-12 at
+  d_init, with the default 400 nodes), no time integration, no periodogram noise.
 - the time path (the paper's method, the verification): the nonlinear equations of motion
   integrated over a road realisation from the static equilibrium, the periodogram of the
   accelerations after the transient, and Eq. (7).
@@ -15,15 +17,26 @@ The speed trick of the frequency path
 The damping forces are linear in the damping coefficients and vanish at zero velocity, so
 the static equilibrium, ``M``, ``K``, ``B`` and the position part ``Dz`` of the outputs do not
 depend on d, while ``C`` and the velocity part ``Dv`` are affine in (d3, d5). Each sample is
-linearised at ``d_ref`` and at ``d_ref + h e3``, ``d_ref + h e5``; then for any d
+linearised once, at ``d_ref``, and the slopes ``C3``, ``C5`` (per N s/m) follow from force
+evaluations (:func:`affine_linear_model`); then for any d
 
     C(d) = C0 + (d3 - d3_ref) C3 + (d5 - d5_ref) C5,   Dv(d) likewise,
 
-with ``C3 = (C(d_ref + h e3) - C0) / h``: exact, whatever h (the map is linear). A design
-costs only frequency responses. ``C3`` (the four suspension dampers) has rank 4, so on the
-cost map's tensor grid each (d5, sample) needs one eigendecomposition and its d3 values only
-rank-4 updates (:func:`robustmbs.solvers.transfer_functions_rank_update`, the Woodbury
-identity; ``rank_update=True`` of :meth:`RideComfortProblem.performance_batch`).
+exactly (the map is linear). A design costs only one eigendecomposition of the 68 x 68
+state matrix per sample, and G needs nothing of size (samples x frequencies): per sample
+and frequency the modal sum, the mixing of the two road tracks (rear wheels: the front
+ones delayed by L/V) and the weighted ``|.|^2`` are accumulated in compiled code.
+
+``C3`` (the four suspension dampers) has rank 4, so at a fixed d5 every d3 is a rank-4
+update of one modal form per sample (the Woodbury identity), which
+:class:`robustmbs.solvers.OutputPowerFamily` reduces to a few polynomials in d3 per
+frequency: a further d3 costs about 1/250 of a design (benchmarks/bench_frequency.py).
+The cost map (a tensor grid: ``rank_update=True`` of
+:meth:`RideComfortProblem.performance_batch`) groups its designs by d5 that way, and
+:meth:`RideComfortProblem.line` keeps one such family for a search over d3 at a fixed d5.
+
+The PSDs themselves (figures, the comparison with the time path) come from
+:func:`response_psd`, on any grid.
 """
 
 from __future__ import annotations
@@ -38,9 +51,16 @@ from typing import Any
 import numpy as np
 
 from robustmbs import multibody as mb
-from robustmbs.comfort import periodogram, weighted_rms
+from robustmbs.comfort import periodogram, weighted_rms, weighting
+from robustmbs.errors import InputError
 from robustmbs.models import ReferenceVehicle, reference_vehicle
-from robustmbs.solvers import transfer_functions, transfer_functions_rank_update
+from robustmbs.solvers import (
+    OutputPowerFamily,
+    delayed_inputs_mixing,
+    transfer_functions,
+    transfer_functions_rank_update,
+    weighted_output_power,
+)
 from robustmbs.stochastic import (
     BlockResult,
     Gamma,
@@ -56,6 +76,7 @@ from robustmbs.stochastic import (
 from robustmbs.study._config import StudyConfig, match_names
 
 __all__ = [
+    "ComfortLine",
     "LinearBank",
     "LinearisationEvaluator",
     "RideComfortProblem",
@@ -64,6 +85,7 @@ __all__ = [
     "apply_design",
     "build_vehicle",
     "frequency_grid",
+    "frequency_rule",
     "parameter_space",
     "response_psd",
     "sample_parameters",
@@ -454,16 +476,73 @@ def linear_model_at(base: mb.LinearModel, arrays: Mapping[str, np.ndarray], d_re
 
 
 # -- frequency responses --------------------------------------------------------------------
-def frequency_grid(config: StudyConfig, speed: float) -> np.ndarray:
-    """The grid [Hz] for Eq. (7): log-spaced over the comfort band, with the top of the road
-    band as a node (the road PSD drops to 0 there), shape (n,)."""
+#: Gauss-Legendre nodes per panel of the Eq. (7) rule; the number of panels follows from
+#: ``solver.n_frequencies`` (benchmarks/bench_frequency.py: the order hardly matters at a
+#: given number of nodes, 6 to 12 measured alike, the sharpest resonance peaks do).
+_GL_NODES = 8
+
+
+def frequency_rule(config: StudyConfig, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """The quadrature of Eq. (7): nodes [Hz] and weights [Hz], ``int g df ~ sum_j w_j g(f_j)``.
+
+    Composite Gauss-Legendre in ``ln f``, 8 nodes per panel, panels of equal width in
+    ``ln f`` over the part of the comfort band (``solver.band``) where the road PSD is
+    non-zero (the road band ``IsoRoad.frequency_band(speed)``: the road PSD is
+    discontinuous at its ends, so they are the ends of the rule and nothing is spent where
+    the integrand is zero); ``solver.n_frequencies`` nodes, rounded up to whole panels.
+
+    Parameters
+    ----------
+    config : StudyConfig
+    speed : float
+        Vehicle speed [m/s].
+
+    Returns
+    -------
+    f, w : ndarray, shape (n,)
+        Nodes, increasing, and positive weights [Hz].
+
+    Notes
+    -----
+    In ``u = ln f``, ``int g df = int g(e^u) e^u du``: the resonance peaks of the seat
+    accelerations have a width proportional to the modal damping ratio in ``u`` at every
+    frequency, which is why the panels are uniform there. Convergence against a 12 800-node
+    reference, G of 200 samples at d_init and the four corners of the box (worst case, the
+    least damped corner d = (200, 100) N s/m): 320 nodes 1.3e-5, 352 5e-6, 400 1.3e-6,
+    where the former trapezoid on 400 log-spaced points over the whole band gave 2.9e-5
+    (benchmarks/bench_frequency.py prints the table).
+
+    Examples
+    --------
+    >>> from robustmbs.study import default_config
+    >>> f, w = frequency_rule(default_config(), 6.0)
+    >>> f.size, round(float(w.sum()), 9), round(float(f[-1]), 2)   # [0.5, 2.83 * 6] Hz
+    (400, 16.48, 16.96)
+    """
     lo, hi = config.solver.band
-    f = np.geomspace(lo, hi, config.solver.n_frequencies)
-    road = iso_road(config)
-    top = road.frequency_band(speed)[1]
-    if lo < top < hi:
-        f = np.union1d(f, [top, top * (1.0 + 1e-9)])
-    return f
+    r_lo, r_hi = iso_road(config).frequency_band(speed)
+    a, b = max(lo, r_lo), min(hi, r_hi)
+    if not a < b:
+        raise InputError(
+            f"the road band at speed {speed!r} m/s, [{r_lo:g}, {r_hi:g}] Hz, must overlap the comfort band "
+            f"`solver.band` {tuple(config.solver.band)} Hz for Eq. (7) to be non-zero"
+        )
+    n_panels = -(-config.solver.n_frequencies // _GL_NODES)
+    x, wx = np.polynomial.legendre.leggauss(_GL_NODES)
+    edges = np.linspace(np.log(a), np.log(b), n_panels + 1)
+    half = 0.5 * np.diff(edges)[:, None]
+    u = (0.5 * (edges[:-1] + edges[1:]))[:, None] + half * x
+    f = np.exp(u)
+    return f.ravel(), (half * wx * f).ravel()
+
+
+def frequency_grid(config: StudyConfig, speed: float) -> np.ndarray:
+    """The nodes [Hz] of the Eq. (7) quadrature, :func:`frequency_rule`, shape (n,).
+
+    For plots of PSDs any grid will do (:func:`response_psd` takes one); to integrate on
+    these nodes use the rule's weights, not a trapezoid.
+    """
+    return frequency_rule(config, speed)[0]
 
 
 #: Most complex elements of the transfer functions held at once by :func:`response_psd`
@@ -731,6 +810,12 @@ class LinearBank:
     def n_samples(self) -> int:
         return int(self.ok.size)
 
+    @functools.cached_property
+    def valid(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Indices of the valid samples and their arrays (computed once, shared by every call)."""
+        good = np.flatnonzero(self.ok)
+        return good, {k: np.ascontiguousarray(v[good]) for k, v in self.arrays.items()}
+
     def head(self, n: int) -> LinearBank:
         """The first ``n`` samples."""
         return LinearBank({k: v[:n] for k, v in self.arrays.items()}, self.ok[:n], self.d_ref)
@@ -740,12 +825,18 @@ class LinearBank:
         """Response PSDs (n_designs, N, 2, n_f); NaN for invalid samples (``rank_update``:
         see :func:`response_psd`)."""
         out = np.full((np.atleast_2d(ds).shape[0], self.n_samples, len(POINTS), f.size), np.nan)
-        good = np.flatnonzero(self.ok)
+        good, arrays = self.valid
         if good.size:
-            arrays = {k: v[good] for k, v in self.arrays.items()}
             out[:, good] = response_psd(arrays, self.d_ref, ds, f, speed=speed, wheelbase=wheelbase,
                                         road=road, method=method, threads=threads, rank_update=rank_update)
         return out
+
+
+#: (design, sample) pairs per call of the plain path: bounds the copies of their matrices
+#: (about 40 kB a pair).
+_PAIR_CHUNK = 1024
+#: Samples per family of the grouped path (about 160 kB a sample on 400 nodes).
+_FAMILY_CHUNK = 256
 
 
 class RideComfortProblem:
@@ -762,13 +853,42 @@ class RideComfortProblem:
     n_samples : int
         Samples used (the first ``n_samples`` of the bank): N of the design layer.
     threads : int
-        Threads of the frequency responses (default 1; the runner passes its worker count).
-        The numbers do not depend on it.
+        Threads over samples of the frequency path (default 1; the runner passes its worker
+        count). The numbers do not depend on it.
+
+    Attributes
+    ----------
+    f, quadrature_weights : ndarray, shape (n,)
+        The Eq. (7) rule, :func:`frequency_rule` [Hz].
+    weights : ndarray, shape (n,)
+        ``quadrature_weights * Wk(f)^2 * S_r(f)``: with unit-PSD tracks, ``G^2`` is the
+        weighted power of :func:`robustmbs.solvers.weighted_output_power`.
+    mixing : ndarray of complex, shape (n, 4, 2)
+        The wheels [FL, FR, RL, RR] from the left and right tracks, the rear ones delayed by
+        ``wheelbase / speed`` (:func:`robustmbs.solvers.delayed_inputs_mixing`).
 
     Notes
     -----
     Row ``i`` of every G is sample ``i`` at every design and level (common random numbers).
-    G is ``(n_designs, N, 2)`` [m/s^2]; failed samples are NaN rows and ``ok`` False.
+    G is ``(n_designs, N, 2)`` [m/s^2]; ``ok`` is False, and G NaN, for a sample that is not
+    valid in the bank or whose linear model at that design is unstable.
+
+    Examples
+    --------
+    The nominal vehicle at d_init (one sample, level 0) on the calibrated road:
+
+    >>> from robustmbs.study import default_config
+    >>> cfg = default_config()
+    >>> arrays, _ = affine_linear_model(cfg, sample_parameters(cfg, [0], 0.0), cfg.design.d_init)
+    >>> bank = LinearBank(arrays, np.ones(1, bool), tuple(cfg.design.d_init))
+    >>> prob = RideComfortProblem(cfg, speed=6.1218, bank=lambda level: bank, n_samples=1)
+    >>> G, ok = prob.performance(cfg.design.d_init, 0.0)
+    >>> np.round(G[0], 3).tolist(), bool(ok[0])
+    ([0.82, 0.911], True)
+    >>> line = prob.line(318.0, 0.0)                 # d5 = 318: any d3 is cheap now
+    >>> G3, _ = line.G([2217.0, 1000.0])
+    >>> round(float(G3[0, 0, 0]), 3)
+    0.82
     """
 
     def __init__(self, config: StudyConfig, *, speed: float, bank: Callable[[float], LinearBank],
@@ -781,8 +901,12 @@ class RideComfortProblem:
         self._banks: dict[float, LinearBank] = {}
         self.road = iso_road(config)
         self.wheelbase = build_vehicle(config)[0].wheelbase
-        self.f = frequency_grid(config, self.speed)
+        self.f, self.quadrature_weights = frequency_rule(config, self.speed)
+        self.weights = self.quadrature_weights * weighting(self.f, "Wk") ** 2 * self.road.psd_temporal(
+            self.f, self.speed)
+        self.mixing = delayed_inputs_mixing(self.f, delay=self.wheelbase / self.speed)
         self.n_evaluations = 0
+        self._factors: dict[tuple[float, int | None, int | None], tuple[np.ndarray, np.ndarray]] = {}
 
     def bank(self, level: float) -> LinearBank:
         level = float(level)
@@ -792,38 +916,159 @@ class RideComfortProblem:
 
     def psd(self, ds: Any, level: float, f: np.ndarray | None = None, *, rank_update: bool = False
             ) -> np.ndarray:
-        """PSDs (n_designs, N, 2, n_f) on ``f`` (default: the Eq. 7 grid)."""
+        """PSDs (n_designs, N, 2, n_f) on ``f`` (default: the nodes of the Eq. 7 rule)."""
         return self.bank(level).psd(ds, self.f if f is None else f, speed=self.speed,
                                     wheelbase=self.wheelbase, road=self.road, threads=self.threads,
                                     rank_update=rank_update)
 
+    # -- the frequency path -----------------------------------------------------------------
+    def _plain(self, arrays: Mapping[str, np.ndarray], d_ref: np.ndarray, ds: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted power (n_designs, S, 2) and stability (n_designs, S), one modal form per
+        (design, sample)."""
+        S, nds = arrays["M"].shape[0], ds.shape[0]
+        dd = ds - d_ref
+        power = np.empty((nds, S, len(POINTS)))
+        stable = np.empty((nds, S), dtype=bool)
+        pairs = np.arange(nds * S)  # design-major: pair p is design p // S, sample p % S
+        for lo in range(0, pairs.size, _PAIR_CHUNK):
+            p = pairs[lo : lo + _PAIR_CHUNK]
+            j, i = p // S, p % S
+            C = arrays["C0"][i] + dd[j, 0, None, None] * arrays["C3"][i] + dd[j, 1, None, None] * arrays["C5"][i]
+            Dv = arrays["Dv0"][i] + dd[j, 0, None, None] * arrays["Dv3"][i] + dd[j, 1, None, None] * arrays["Dv5"][i]
+            r = weighted_output_power(arrays["M"][i], C, arrays["K"][i], arrays["B"][i], arrays["Dz"][i], Dv,
+                                      arrays["D"][i], self.f, self.weights, self.mixing, threads=self.threads)
+            power[j, i] = r.power
+            stable[j, i] = ~r.unstable
+        return power, stable
+
+    def _family(self, level: float, d5: float, samples: slice = slice(None)) -> OutputPowerFamily:
+        """The family over d3 at ``d5`` (base: d3 = d3_ref) of the valid samples ``samples``."""
+        bank = self.bank(level)
+        _, arrays = bank.valid
+        dd5 = d5 - bank.d_ref[1]
+        sub = {k: v[samples] for k, v in arrays.items()}
+        # the thin factors of C3 do not depend on d5: factorised once per level and samples
+        key = (float(level), samples.start, samples.stop)
+        fam = OutputPowerFamily(sub["M"], sub["C0"] + dd5 * sub["C5"], sub["K"], sub["B"], sub["Dz"],
+                                sub["Dv0"] + dd5 * sub["Dv5"], sub["D"], self.f, self.weights, self.mixing,
+                                dC=self._factors.get(key, sub["C3"]), dDv=sub["Dv3"], threads=self.threads)
+        self._factors[key] = fam.factors
+        return fam
+
+    def _grouped(self, level: float, d5: float, d3s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_plain` for designs sharing ``d5``: one family per chunk of samples."""
+        bank = self.bank(level)
+        S = bank.valid[0].size
+        power = np.empty((d3s.size, S, len(POINTS)))
+        stable = np.empty((d3s.size, S), dtype=bool)
+        for lo in range(0, S, _FAMILY_CHUNK):
+            sl = slice(lo, min(S, lo + _FAMILY_CHUNK))
+            fam = self._family(level, d5, sl)
+            r = fam.power(d3s - bank.d_ref[0])
+            power[:, sl] = np.swapaxes(r.power, 0, 1)
+            stable[:, sl] = ~r.unstable[None, :]
+        return power, stable
+
     def performance_batch(self, ds: Any, level: float = 1.0, *, rank_update: bool = False
                           ) -> tuple[np.ndarray, np.ndarray]:
-        """G (n_designs, N, 2) and ok at designs ``ds`` (n_designs, 2).
+        """G (n_designs, N, 2) [m/s^2] and ok (n_designs, N) at designs ``ds`` (n_designs, 2).
 
-        With ``rank_update`` (the cost map: ``ds`` a tensor grid, any size) the designs are
-        taken one d5 at a time, each group by :func:`response_psd`'s rank-update path, so
-        that only one group's PSDs are held at once; the numbers are those of the default
-        per-design path to rounding.
+        G is Eq. (7) by :func:`frequency_rule` on the linearised model of each (design,
+        sample), from :func:`robustmbs.solvers.weighted_output_power` (no PSD arrays). With
+        ``rank_update`` (the cost map: ``ds`` a tensor grid, any size) the designs that share
+        their d5 with another are taken one d5 at a time by
+        :class:`robustmbs.solvers.OutputPowerFamily` (one modal form per sample and d5, the
+        d3 values as rank-4 updates); the numbers are those of the default path to rounding.
         """
         ds = np.atleast_2d(np.asarray(ds, float))
-        if rank_update:
-            parts = []
-            for d5 in np.unique(ds[:, 1]):
-                js = np.flatnonzero(ds[:, 1] == d5)
-                S = self.psd(ds[js], level, rank_update=True)
-                parts.append((js, weighted_rms(self.f, np.nan_to_num(S), kind="Wk", band=self.config.solver.band)))
-            G = np.empty((ds.shape[0], *parts[0][1].shape[1:]))
-            for js, Gj in parts:
-                G[js] = Gj
-        else:
-            S = self.psd(ds, level)
-            G = weighted_rms(self.f, np.nan_to_num(S), kind="Wk", band=self.config.solver.band)
-        ok = np.broadcast_to(self.bank(level).ok, G.shape[:2]).copy()
-        G[~ok] = np.nan
-        self.n_evaluations += ds.shape[0]
+        bank = self.bank(level)
+        good, arrays = bank.valid
+        nds = ds.shape[0]
+        G = np.full((nds, bank.n_samples, len(POINTS)), np.nan)
+        ok = np.zeros((nds, bank.n_samples), dtype=bool)
+        if good.size:
+            d_ref = np.asarray(bank.d_ref, float)
+            power = np.empty((nds, good.size, len(POINTS)))
+            stable = np.empty((nds, good.size), dtype=bool)
+            single = np.ones(nds, dtype=bool)
+            if rank_update:
+                d5s, group = np.unique(ds[:, 1], return_inverse=True)
+                for g in range(d5s.size):
+                    js = np.flatnonzero(group == g)
+                    if js.size > 1:
+                        single[js] = False
+                        power[js], stable[js] = self._grouped(level, float(d5s[g]), ds[js, 0])
+            rest = np.flatnonzero(single)
+            if rest.size:
+                power[rest], stable[rest] = self._plain(arrays, d_ref, ds[rest])
+            fine = stable & np.all(np.isfinite(power), axis=-1)
+            G[:, good] = np.sqrt(np.where(fine[..., None], power, np.nan))
+            ok[:, good] = fine
+        self.n_evaluations += nds
         return G, ok
 
     def performance(self, d: Any, level: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         G, ok = self.performance_batch(np.asarray(d, float)[None], level)
         return G[0], ok[0]
+
+    def line(self, d5: float, level: float = 1.0) -> ComfortLine:
+        """G along d3 at a fixed ``d5``: one modal form per sample now, any d3 cheap later.
+
+        Parameters
+        ----------
+        d5 : float
+            Seat damping [N s/m].
+        level : float
+            Uncertainty level.
+
+        Returns
+        -------
+        ComfortLine
+            ``line.G(d3s) -> (G (n, N, 2), ok (n, N))``, the numbers of
+            :meth:`performance_batch` at ``(d3, d5)`` for each ``d3`` of ``d3s`` (to rounding,
+            about 1e-12 relative); its per-sample, per-frequency data (``nbytes``, about
+            390 bytes a sample and node: 78 MB for 500 samples on 400 nodes) lives as long as
+            the object.
+        """
+        return ComfortLine(self, float(d5), float(level))
+
+
+class ComfortLine:
+    """G of every sample of a :class:`RideComfortProblem` along d3 at one d5 and level.
+
+    Built by :meth:`RideComfortProblem.line`: one eigendecomposition per sample (at
+    d3 = d3_ref), then :meth:`G` costs about 1/250 of a design per d3 value
+    (:class:`robustmbs.solvers.OutputPowerFamily`); for a 1-D search over d3.
+    """
+
+    def __init__(self, problem: RideComfortProblem, d5: float, level: float):
+        self.problem = problem
+        self.d5 = d5
+        self.level = level
+        bank = problem.bank(level)
+        self._good = bank.valid[0]
+        self._n = bank.n_samples
+        self._d_ref = np.asarray(bank.d_ref, float)
+        self._family = problem._family(level, d5) if self._good.size else None
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the kept per-frequency data [bytes]."""
+        return 0 if self._family is None else self._family.nbytes
+
+    def G(self, d3s: Any) -> tuple[np.ndarray, np.ndarray]:
+        """G (n, N, 2) [m/s^2] and ok (n, N) at the designs ``(d3, d5)``, ``d3`` in ``d3s``."""
+        d3 = np.atleast_1d(np.asarray(d3s, dtype=float))
+        if d3.ndim != 1 or d3.size < 1 or not np.all(np.isfinite(d3)):
+            raise InputError(f"`d3s` must be a 1-D array of finite dampings [N s/m], got {d3s!r}")
+        G = np.full((d3.size, self._n, len(POINTS)), np.nan)
+        ok = np.zeros((d3.size, self._n), dtype=bool)
+        if self._family is not None:
+            r = self._family.power(d3 - self._d_ref[0])
+            power = np.swapaxes(r.power, 0, 1)
+            fine = ~r.unstable[None, :] & np.all(np.isfinite(power), axis=-1)
+            G[:, self._good] = np.sqrt(np.where(fine[..., None], power, np.nan))
+            ok[:, self._good] = fine
+        self.problem.n_evaluations += d3.size
+        return G, ok
