@@ -17,8 +17,8 @@ The speed trick of the frequency path
 The damping forces are linear in the damping coefficients and vanish at zero velocity, so
 the static equilibrium, ``M``, ``K``, ``B`` and the position part ``Dz`` of the outputs do not
 depend on d, while ``C`` and the velocity part ``Dv`` are affine in (d3, d5). Each sample is
-linearised once, at ``d_ref``, and the slopes ``C3``, ``C5`` (per N s/m) follow from force
-evaluations (:func:`affine_linear_model`); then for any d
+linearised once, at ``d_ref``, and the slopes ``C3``, ``C5`` (per N s/m) follow in closed
+form from the dampers' geometry at the equilibrium (:func:`affine_linear_model`); then for any d
 
     C(d) = C0 + (d3 - d3_ref) C3 + (d5 - d5_ref) C5,   Dv(d) likewise,
 
@@ -95,8 +95,6 @@ __all__ = [
 
 #: Order of the observation points in every (.., n_out, ..) array: P1 then P2.
 POINTS = ("P1", "P2")
-#: Step [N s/m] of the damping slopes; any value gives the same slope (the map is linear).
-_SLOPE_STEP = 1000.0
 #: Names of the per-sample arrays of a linearisation (outputs of LinearisationEvaluator).
 LINEAR_FIELDS = ("M", "K", "C0", "C3", "C5", "B", "Dz", "Dv0", "Dv3", "Dv5", "D")
 
@@ -372,87 +370,37 @@ def affine_linear_model(config: StudyConfig, params: mb.Parameters, d_ref: Any,
     base = mb.linearize(bm, equilibrium=eq, points=veh.observation_points)
     Dz, Dv0, D = _vertical(base)
     out = {"M": base.M, "K": base.K, "C0": base.C, "B": base.B, "Dz": Dz, "Dv0": Dv0, "D": D}
-    slopes = _damping_slopes(config, params, d_ref, eq, base, veh.observation_points)
+    slopes = _damping_slopes(veh, bm, base)
     for key, (Cj, Dvj) in zip(("3", "5"), slopes, strict=True):
         out["C" + key], out["Dv" + key] = Cj, Dvj
     apply_design(config, params, d_ref)
     return out, base
 
 
-def _generalized_forces(bm: mb.BoundModel, st: mb.State, kin: Any, t: float) -> np.ndarray:
-    """Applied forces in the tangent coordinates of the dynamic bodies (world force, body-frame
-    torque, as ``BoundModel.accelerations`` uses them), shape (S, 6 n_d)."""
-    r, R, v, W = bm._full(st, kin)
-    F, T = bm.forces(t, r, R, v, W)
-    nd = bm.nd
-    Tb = np.einsum("sbji,sbj->sbi", R[:, :nd], T[:, :nd])
-    return np.concatenate([F[:, :nd], Tb], axis=-1).reshape(bm.n_samples, 6 * nd)
-
-
-def _damping_slopes(config: StudyConfig, params: mb.Parameters, d_ref: np.ndarray, eq: mb.Equilibrium,
-                    base: mb.LinearModel, points: Mapping[str, Any],
+def _damping_slopes(veh: ReferenceVehicle, bm: mb.BoundModel, base: mb.LinearModel,
                     ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     """``(C3, Dv3), (C5, Dv5)``: the slopes of C (S, n_f, n_f) and of the P1/P2 vertical rows
-    of Dv (S, 2, n_f) per N s/m of d3 and d5, from force evaluations alone.
+    of Dv (S, 2, n_f) per N s/m of d3 and d5, in closed form.
 
     Notes
     -----
-    With ``N`` the orthonormal tangent basis of the linearisation (``x' = N z'``) and
-    ``M_z z'' = N^T Q`` (the multipliers drop out, ``C N = 0``), a change of the dampers
-    changes only the damping forces, which are linear in the velocities and in the damping
-    coefficients: ``dC/dd_j = -N^T (dQ/dv)_j N`` exactly, where ``(dQ/dv)_j N e_k`` is the
-    difference of the applied forces at the unit tangent velocity ``N e_k`` with d_j raised by
-    h and at d_ref, divided by h (the spring forces and gravity are the same in both and
-    cancel). The change of the accelerations lies in the tangent space (the constraint terms
-    do not depend on the dampers), ``dx'' = -N M_z^-1 dC z'``, so an output point's
-    ``dDv/dd_j = -(J_P N) M_z^-1 dC/dd_j``, with ``J_P N`` its acceleration per unit tangent
-    acceleration ``N e_k``. This replaces the ``2 x 2 n_f`` evaluations of the constrained
-    accelerations that differencing two more linearisations costs by ``3 n_f`` evaluations
-    of the forces.
+    :func:`robustmbs.multibody.damping_derivatives`: each damper's force is its coefficient
+    times its deflection rate ``g^T x'`` along its axis, so ``dC/dd_j = sum (N^T g)(g^T N)``
+    over the dampers of d_j (the four suspension dampers; the vertical axis of the sixteen
+    seat cushions' three-axis spring-dampers), and an output point's
+    ``dDv/dd_j = -(J_P N) M_z^-1 dC/dd_j``. Exact, no differences: equal to round-off
+    (1.5e-15 relative, 64 samples) to the differences of the applied forces that it replaced,
+    at 0.05 instead of 2.5 ms per sample (benchmarks/bench_linearisation.py). The slopes
+    depend on the geometry at the equilibrium of ``base`` alone, not on the dampers of ``bm``.
     """
-    _, asm = build_vehicle(config)
-    N = base.basis
-    S, nf = N.shape[0], N.shape[-1]
-    t = eq.t
-    bms = []
-    for j in (None, 0, 1):
-        dj = d_ref.copy()
-        if j is not None:
-            dj[j] += _SLOPE_STEP
-        pj = params.copy()  # a bound model reads its parameters' arrays, not a copy of them
-        apply_design(config, pj, dj)
-        bms.append(asm.bind(pj, inputs=_zero_inputs(asm)))
-    drive = tuple(x[0] for x in bms[0].drive(np.array([t])))
-    kin = bms[0].kinematics(*drive)
-    nd = bms[0].nd
-    st = eq.state.copy()
-    zero = np.zeros_like(st.v)
-    pts = []
-    for name in POINTS:
-        body, P = points[name]
-        k = asm.body_index(body)
-        s_loc = np.zeros((S, 1, 3)) if P is None else asm._local_point(
-            params, np.array([k]), np.broadcast_to(np.asarray(P, float), (S, 1, 3)))
-        pts.append((np.array([k]), s_loc))
-    st.v, st.w = zero, zero.copy()
-    y0 = [bms[0].point_kinematics(st, kin, (zero, zero), b, s_)[2][:, 0, 2] for b, s_ in pts]
-    JPN = np.empty((S, len(POINTS), nf))
-    for k in range(nf):  # J_P N: point kinematics are linear in the accelerations
-        col = N[:, :, k].reshape(S, nd, 6)
-        for o, (b, s_) in enumerate(pts):
-            acc = bms[0].point_kinematics(st, kin, (col[..., :3], col[..., 3:]), b, s_)[2][:, 0, 2]
-            JPN[:, o, k] = acc - y0[o]
-    dQ = np.empty((2, S, 6 * nd, nf))
-    for k in range(nf):
-        col = N[:, :, k].reshape(S, nd, 6)
-        st.v, st.w = col[..., :3], col[..., 3:]
-        q0 = _generalized_forces(bms[0], st, kin, t)
-        for j in range(2):
-            dQ[j, :, :, k] = (_generalized_forces(bms[1 + j], st, kin, t) - q0) / _SLOPE_STEP
+    groups = {"d3": [(name, 2) for name in veh.suspension_dampers],
+              "d5": [(name, 2) for name in veh.seat_dampers]}
+    pts = veh.observation_points
+    der = mb.damping_derivatives(bm, base, groups, points={p: pts[p] for p in POINTS})
     out = []
-    for j in range(2):
-        Cj = -np.einsum("snf,sng->sfg", N, dQ[j])
-        out.append((Cj, -JPN @ np.linalg.solve(base.M, Cj)))
+    for j in ("d3", "d5"):
+        Dv = np.stack([der[j].outputs[p][:, 2] for p in POINTS], axis=1)
+        out.append((der[j].C, Dv))
     return out[0], out[1]
 
 
