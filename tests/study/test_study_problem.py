@@ -249,3 +249,45 @@ def test_unstable_or_invalid_samples_are_not_ok(linearised):
         assert np.all(np.isnan(G[:, 1])) and np.all(G[:, 0] > 0)
     G, ok = prob.line(318.0).G([2217.0])
     assert ok.tolist() == [[True, False]] and np.isnan(G[0, 1]).all()
+
+
+def test_kept_lines_serve_single_designs(linearised):
+    # performance() through kept lines (the "nested" optimiser's inner searches) equals the
+    # plain path to the family's rounding (1e-10, as the rank-update test above); the least
+    # recently used line is dropped beyond `lines`.
+    _, arrays, _ = linearised
+    bank = LinearBank(arrays, np.ones(2, bool), CFG.design.d_init)
+    plain = RideComfortProblem(CFG, speed=6.0, bank=lambda level: bank, n_samples=2)
+    kept = RideComfortProblem(CFG, speed=6.0, bank=lambda level: bank, n_samples=2, lines=1)
+    for d in ([2217.0, 318.0], [900.0, 318.0], [900.0, 669.0], [2217.0, 318.0]):
+        np.testing.assert_allclose(kept.performance(d)[0], plain.performance(d)[0], rtol=1e-10)
+    assert list(kept._lines) == [(1.0, 318.0)]
+    # a batch takes the designs of a kept d5 from the line, the others by the plain path
+    ds = [[700.0, 318.0], [700.0, 500.0], [2217.0, 318.0]]
+    G, ok = kept.performance_batch(ds)
+    np.testing.assert_allclose(G, plain.performance_batch(ds)[0], rtol=1e-10)
+    assert G.shape == (3, 2, 2) and ok.all() and list(kept._lines) == [(1.0, 318.0)]
+    with pytest.raises(InputError, match=r"`lines` must be an integer >= 0 \(lines kept\), got -1"):
+        RideComfortProblem(CFG, speed=6.0, bank=lambda level: bank, n_samples=2, lines=-1)
+
+
+def test_a_repeated_bank_is_solved_once(linearised):
+    # Level 0 repeats the nominal model in every row: the problem solves one row and repeats
+    # it; the reference is the same bank evaluated row by row (a copy that differs in one
+    # ulp of one entry, so that it is not recognised as repeated), equal to 1e-12.
+    _, arrays, _ = linearised
+    rep = {k: np.repeat(v[:1], 3, axis=0) for k, v in arrays.items()}
+    nudged = {k: v.copy() for k, v in rep.items()}
+    nudged["M"][2, 0, 0] = np.nextafter(nudged["M"][2, 0, 0], np.inf)
+    ds = [[2217.0, 318.0], [900.0, 318.0], [900.0, 669.0]]
+    out = []
+    for a in (rep, nudged):
+        bank = LinearBank(a, np.ones(3, bool), CFG.design.d_init)
+        prob = RideComfortProblem(CFG, speed=6.0, bank=lambda level, bank=bank: bank, n_samples=3)
+        out.append((prob.performance_batch(ds, 0.0, rank_update=True), prob.line(318.0, 0.0).G([500.0]),
+                    prob.psd(ds[:1], 0.0).shape, prob._copies[0.0]))
+    (G, ok), (Gl, _), shape, copies = out[0]
+    (G_ref, _), (Gl_ref, _), shape_ref, copies_ref = out[1]
+    assert (copies, copies_ref) == (3, 1) and G.shape == (3, 3, 2) and ok.all() and shape == shape_ref
+    np.testing.assert_allclose(G, G_ref, rtol=1e-12)
+    np.testing.assert_allclose(Gl, Gl_ref, rtol=1e-12)

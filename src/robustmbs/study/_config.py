@@ -279,7 +279,7 @@ class DesignConfig(_Section):
     d_init: Pair = (2217.0, 318.0)
     box: BoxConfig = BoxConfig()
     target: tuple[NonNegativeFloat, NonNegativeFloat] = (0.0, 0.0)
-    method: Literal["Nelder-Mead", "Powell", "L-BFGS-B", "nested"] = "Nelder-Mead"
+    method: Literal["Nelder-Mead", "Powell", "L-BFGS-B", "nested"] = "nested"
 
     @model_validator(mode="after")
     def _inside(self) -> DesignConfig:
@@ -343,12 +343,15 @@ class BudgetConfig(_Section):
 
 
 #: The paper-scale budget (``robustmbs study --full``): a 21 x 21 map with 500 samples per
-#: design, 2000 samples at Table 1, 100 s records at 1/512 s for a larger time-domain set.
+#: design, 2000 samples at Table 1, the time-domain verification (the paper's method: 100 s
+#: records at 1/512 s) on 16 samples at both designs, which it compares with the frequency
+#: path sample by sample (it is the costliest stage: ~0.8 s of wall time per 100 s record on
+#: 2 cores; a study file may ask for more).
 FULL_BUDGET: dict[str, Any] = {
     "map_grid": 21,
     "map_samples": 500,
     "table_samples": 2000,
-    "time_samples": 64,
+    "time_samples": 16,
     "time_duration": None,
     "time_dt": None,
     "time_transient": None,

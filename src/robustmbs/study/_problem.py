@@ -41,6 +41,7 @@ The PSDs themselves (figures, the comparison with the time path) come from
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import math
@@ -803,6 +804,9 @@ class RideComfortProblem:
     threads : int
         Threads over samples of the frequency path (default 1; the runner passes its worker
         count). The numbers do not depend on it.
+    lines : int
+        How many :meth:`line` objects :meth:`performance` keeps, by d5 (default 0: none, each
+        design on its own); see there.
 
     Attributes
     ----------
@@ -840,9 +844,14 @@ class RideComfortProblem:
     """
 
     def __init__(self, config: StudyConfig, *, speed: float, bank: Callable[[float], LinearBank],
-                 n_samples: int, threads: int = 1):
+                 n_samples: int, threads: int = 1, lines: int = 0):
         self.config = config
         self.threads = int(threads)
+        if isinstance(lines, bool) or not isinstance(lines, (int, np.integer)) or lines < 0:
+            raise InputError(f"`lines` must be an integer >= 0 (lines kept), got {lines!r}")
+        self.lines = int(lines)
+        self._lines: collections.OrderedDict[tuple[float, float], ComfortLine] = collections.OrderedDict()
+        self._copies: dict[float, int] = {}
         self.speed = float(speed)
         self.n_samples = int(n_samples)
         self._bank_fn = bank
@@ -857,17 +866,32 @@ class RideComfortProblem:
         self._factors: dict[tuple[float, int | None, int | None], tuple[np.ndarray, np.ndarray]] = {}
 
     def bank(self, level: float) -> LinearBank:
+        """The first ``n_samples`` of the level's bank; a bank whose samples are all one and
+        the same model (level 0: the nominal model repeated) is kept as that one sample, and
+        every G is repeated to ``n_samples`` rows (the same numbers at 1/N of the cost)."""
         level = float(level)
         if level not in self._banks:
-            self._banks[level] = self._bank_fn(level).head(self.n_samples)
+            b = self._bank_fn(level).head(self.n_samples)
+            same = b.n_samples > 1 and bool(np.all(b.ok)) and all(
+                bool(np.all(v == v[:1])) for v in b.arrays.values())
+            self._copies[level] = b.n_samples if same else 1
+            self._banks[level] = b.head(1) if same else b
         return self._banks[level]
+
+    def _repeat(self, level: float, G: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """G (n, N, 2) and ok (n, N) with a repeated bank's one sample repeated N times."""
+        reps = self._copies.get(float(level), 1)
+        if reps == 1:
+            return G, ok
+        return np.repeat(G, reps, axis=1), np.repeat(ok, reps, axis=1)
 
     def psd(self, ds: Any, level: float, f: np.ndarray | None = None, *, rank_update: bool = False
             ) -> np.ndarray:
         """PSDs (n_designs, N, 2, n_f) on ``f`` (default: the nodes of the Eq. 7 rule)."""
-        return self.bank(level).psd(ds, self.f if f is None else f, speed=self.speed,
-                                    wheelbase=self.wheelbase, road=self.road, threads=self.threads,
-                                    rank_update=rank_update)
+        S = self.bank(level).psd(ds, self.f if f is None else f, speed=self.speed,
+                                 wheelbase=self.wheelbase, road=self.road, threads=self.threads,
+                                 rank_update=rank_update)
+        return np.repeat(S, self._copies.get(float(level), 1), axis=1)
 
     # -- the frequency path -----------------------------------------------------------------
     def _plain(self, arrays: Mapping[str, np.ndarray], d_ref: np.ndarray, ds: np.ndarray
@@ -930,6 +954,18 @@ class RideComfortProblem:
         d3 values as rank-4 updates); the numbers are those of the default path to rounding.
         """
         ds = np.atleast_2d(np.asarray(ds, float))
+        if self._lines and not rank_update:
+            # designs on a kept line (the neighbours of a "nested" optimum along d3) from it
+            keys = [(float(level), float(d5)) for d5 in ds[:, 1]]
+            on = np.array([k in self._lines for k in keys])
+            if on.any():
+                parts = {int(j): self._lines[keys[j]].G(ds[j, :1]) for j in np.flatnonzero(on)}
+                rest = np.flatnonzero(~on)
+                if rest.size:
+                    G_rest, ok_rest = self.performance_batch(ds[rest], level)
+                    parts.update({int(j): (G_rest[k : k + 1], ok_rest[k : k + 1]) for k, j in enumerate(rest)})
+                return (np.concatenate([parts[j][0] for j in range(ds.shape[0])]),
+                        np.concatenate([parts[j][1] for j in range(ds.shape[0])]))
         bank = self.bank(level)
         good, arrays = bank.valid
         nds = ds.shape[0]
@@ -954,10 +990,30 @@ class RideComfortProblem:
             G[:, good] = np.sqrt(np.where(fine[..., None], power, np.nan))
             ok[:, good] = fine
         self.n_evaluations += nds
-        return G, ok
+        return self._repeat(level, G, ok)
 
     def performance(self, d: Any, level: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-        G, ok = self.performance_batch(np.asarray(d, float)[None], level)
+        """G (N, 2) [m/s^2] and ok (N,) at one design ``d`` (2,).
+
+        With ``lines > 0`` the design is evaluated through the kept :meth:`line` of its d5
+        (built at the first design of that d5, the least recently used one dropped beyond
+        ``lines``): a search that moves d3 at a fixed d5, like the "nested" optimiser of
+        :func:`robustmbs.design.optimize`, pays one modal form per sample and d5 only.
+        :meth:`performance_batch` (without ``rank_update``) also takes the designs whose d5
+        has a kept line from it, and builds none.
+        """
+        d = np.asarray(d, float)
+        if not self.lines:
+            G, ok = self.performance_batch(d[None], level)
+            return G[0], ok[0]
+        key = (float(level), float(d[1]))
+        line = self._lines.get(key)
+        if line is None:
+            line = self._lines[key] = self.line(d[1], level)
+            while len(self._lines) > self.lines:
+                self._lines.popitem(last=False)
+        self._lines.move_to_end(key)
+        G, ok = line.G(d[:1])
         return G[0], ok[0]
 
     def line(self, d5: float, level: float = 1.0) -> ComfortLine:
@@ -1019,4 +1075,4 @@ class ComfortLine:
             G[:, self._good] = np.sqrt(np.where(fine[..., None], power, np.nan))
             ok[:, self._good] = fine
         self.problem.n_evaluations += d3.size
-        return G, ok
+        return self.problem._repeat(self.level, G, ok)

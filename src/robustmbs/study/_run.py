@@ -337,7 +337,10 @@ def run_study(config: StudyConfig, *, out: str | Path = "robustmbs-results", res
             speed, calibration = calibrate_speed(cfg)
         with _Stage("linearisation", timings, prog):
             bank(level)
-        p_map = RideComfortProblem(cfg, speed=speed, bank=bank, n_samples=b.map_samples, threads=workers)
+        # "nested" moves d3 at a fixed d5: keep that d5's modal forms (RideComfortProblem.line)
+        lines = 2 if cfg.design.method == "nested" else 0
+        p_map = RideComfortProblem(cfg, speed=speed, bank=bank, n_samples=b.map_samples, threads=workers,
+                                   lines=lines)
         with _Stage("cost_map", timings, prog):
             # the whole tensor grid in one call: each d5 gets one modal form per sample and its d3
             # values rank-4 updates (RideComfortProblem.performance_batch, rank_update=True)
@@ -385,7 +388,7 @@ def run_study(config: StudyConfig, *, out: str | Path = "robustmbs-results", res
         with _Stage("robustness", timings, prog):
             levels = tuple(float(x) for x in b.robustness_levels)
             p_rob = RideComfortProblem(cfg, speed=speed, bank=bank, n_samples=b.robustness_samples,
-                                       threads=workers)
+                                       threads=workers, lines=lines)
             rob = rd.robustness(
                 p_rob.performance, box, target=target, levels=levels, reference_level=level,
                 n_grid=b.robustness_grid, method=cfg.design.method,
