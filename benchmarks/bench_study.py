@@ -45,7 +45,13 @@ def main() -> None:
     for k, v in t.items():
         if k != "total":
             print(f"  {k:14s} {v:7.1f} s  ({100 * v / t['total']:4.1f} %)")
+    # the goal's scope (issue 5): the map, the optimisation, Table 1 at both designs and the
+    # time-domain verification at both, with what they need (calibration, linearisation,
+    # the PSDs of Fig. 4); the robustness analysis over 5 levels is reported beside it
+    core = sum(v for k, v in t.items() if k not in ("total", "robustness"))
     print(f"  {'total':14s} {t['total']:7.1f} s  = {t['total'] / GOAL_S:.2f} x the {GOAL_S:.0f} s goal")
+    print(f"  {'without robustness':14s} {core:7.1f} s  = {core / GOAL_S:.2f} x the {GOAL_S:.0f} s goal "
+          "(the goal's scope: map, optimisation, Table 1, time-domain verification)")
     s = res.summary
     print(f"d_opt = ({s['d_opt'][0]:.0f}, {s['d_opt'][1]:.0f}) N s/m; mean G init {s['init']['mean_G']}, "
           f"opt {s['opt']['mean_G']}")

@@ -114,6 +114,9 @@ def test_execution_settings():
         load_config(None, execution={"executor": "process", "scheduler": "tcp://x:1"})
     with pytest.raises(InputError, match=r"`solver\.time_method`"):
         load_config(None, solver={"time_method": "euler"})
+    with pytest.raises(InputError, match=r"`design\.xtol`.*0\.5"):
+        load_config(None, design={"xtol": 0.5})
+    assert load_config(None, design={"method": "Nelder-Mead"}).design.method == "Nelder-Mead"
 
 
 def test_a_dispersion_out_of_range_at_some_level_is_refused_before_anything_runs():

@@ -19,7 +19,7 @@ from robustmbs.stochastic import run_monte_carlo
 from robustmbs.stochastic._seeds import sample_generator
 from robustmbs.study._config import StudyConfig
 from robustmbs.study._problem import RideComfortProblem, TimeDomainEvaluator, time_run
-from robustmbs.study._run import Session, calibrate_speed, nominal_bank
+from robustmbs.study._run import Session, calibrate_speed, kept_lines, nominal_bank
 
 __all__ = ["DesignRun", "Propagation", "optimize_design", "propagate", "robustness_study", "simulate_design"]
 
@@ -189,13 +189,13 @@ def optimize_design(config: StudyConfig, *, speed: float | None = None, out: str
     session = Session(config, samples, progress=progress, n_samples=b.map_samples)
     try:
         prob = RideComfortProblem(config, speed=v, bank=session.bank, n_samples=b.map_samples,
-                                  threads=session.workers)
+                                  threads=session.workers, lines=kept_lines(config))
         # the whole grid in one batch, so that designs sharing d5 take the rank-update path
         m = rd.cost_map(prob.performance, box, target=config.design.target, n_grid=b.map_grid, level=level,
                         performance_batch=functools.partial(prob.performance_batch, rank_update=True))
         res = rd.optimize(prob.performance, box, target=config.design.target, cost_map=m,
                           method=config.design.method, level=level, performance_batch=prob.performance_batch,
-                          maxfev=b.maxfev)
+                          maxfev=b.maxfev, xtol=config.design.xtol)
     finally:
         session.close()
     return Optimisation(speed=v, cost_map=m, design=res)
@@ -212,11 +212,11 @@ def robustness_study(config: StudyConfig, *, speed: float | None = None, out: st
     session = Session(config, samples, progress=progress, n_samples=b.robustness_samples)
     try:
         prob = RideComfortProblem(config, speed=v, bank=session.bank, n_samples=b.robustness_samples,
-                                  threads=session.workers)
+                                  threads=session.workers, lines=kept_lines(config))
         return rd.robustness(prob.performance, box, target=config.design.target, levels=b.robustness_levels,
                              reference_level=float(config.uncertainty.level), n_grid=b.robustness_grid,
                              method=config.design.method,
                              performance_batch=functools.partial(prob.performance_batch, rank_update=True),
-                             maxfev=b.robustness_maxfev)
+                             maxfev=b.robustness_maxfev, xtol=config.design.xtol)
     finally:
         session.close()

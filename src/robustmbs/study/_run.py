@@ -161,6 +161,12 @@ def calibrate_speed(config: StudyConfig) -> tuple[float, dict[str, Any]]:
 
 
 # -- helpers ----------------------------------------------------------------------------------
+def kept_lines(config: StudyConfig) -> int:
+    """``lines`` of the design stages' RideComfortProblem: "nested" moves d3 at a fixed d5,
+    so it keeps that d5's modal forms (RideComfortProblem.line); the other optimisers none."""
+    return 2 if config.design.method == "nested" else 0
+
+
 def _jsonable(x: Any) -> Any:
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}
@@ -337,8 +343,7 @@ def run_study(config: StudyConfig, *, out: str | Path = "robustmbs-results", res
             speed, calibration = calibrate_speed(cfg)
         with _Stage("linearisation", timings, prog):
             bank(level)
-        # "nested" moves d3 at a fixed d5: keep that d5's modal forms (RideComfortProblem.line)
-        lines = 2 if cfg.design.method == "nested" else 0
+        lines = kept_lines(cfg)
         p_map = RideComfortProblem(cfg, speed=speed, bank=bank, n_samples=b.map_samples, threads=workers,
                                    lines=lines)
         with _Stage("cost_map", timings, prog):
@@ -350,6 +355,7 @@ def run_study(config: StudyConfig, *, out: str | Path = "robustmbs-results", res
         with _Stage("optimisation", timings, prog):
             opt = rd.optimize(p_map.performance, box, target=target, cost_map=cmap, method=cfg.design.method,
                               level=level, performance_batch=p_map.performance_batch, maxfev=b.maxfev,
+                              xtol=cfg.design.xtol,
                               progress=prog)
         d_opt = np.asarray(opt.d_opt, float)
         p_tab = RideComfortProblem(cfg, speed=speed, bank=bank, n_samples=b.table_samples, threads=workers)
@@ -393,7 +399,7 @@ def run_study(config: StudyConfig, *, out: str | Path = "robustmbs-results", res
                 p_rob.performance, box, target=target, levels=levels, reference_level=level,
                 n_grid=b.robustness_grid, method=cfg.design.method,
                 performance_batch=functools.partial(p_rob.performance_batch, rank_update=True),
-                maxfev=b.robustness_maxfev, progress=prog,
+                maxfev=b.robustness_maxfev, xtol=cfg.design.xtol, progress=prog,
             )
     finally:
         session.close()
