@@ -5,17 +5,16 @@ Prints, for batches of 64 and 256 samples of the study's uncertain vehicle (its 
 study file, level 1), the time per sample of ``static_equilibrium`` and ``linearize`` by the
 numpy path (``kernel="numpy"``, the oracle) and by the compiled one (``kernel="numba"``,
 the default), side by side with their ratio; the velocity columns alone
-(``velocity_only=True``); the study's ``affine_linear_model`` (the two, plus its damping
-slopes, which are numpy force evaluations of the study itself); and the largest difference
+(``velocity_only=True``); the study's ``affine_linear_model`` before (numpy, force-difference
+slopes) and now (compiled, closed-form slopes); and the largest difference
 of M, K, C, B between the two paths, each from its own equilibrium, relative to the largest
 entry.
 
-Then the damping slopes (issue 5): the study's present ones (numpy force evaluations at the
-34 unit tangent velocities for 3 bound models), the same from two velocity-only
-linearisations of the models with d3 or d5 raised (step 1 m/s: exact, linearize's notes),
-and the closed form ``damping_derivatives``, with their largest difference from the present
-ones; and ``affine_linear_model`` with the closed-form slopes (a local copy of the study's,
-which passes its bound model on instead of binding it again).
+Then the damping slopes (issue 5): the study's former ones (numpy force evaluations at the
+34 unit tangent velocities for 3 bound models, kept here as the baseline), the same from two
+velocity-only linearisations of the models with d3 or d5 raised (step 1 m/s: exact,
+linearize's notes), and the closed form ``damping_derivatives`` (the study's now), with their
+largest difference from the baseline.
 
     .venv/bin/python benchmarks/bench_linearisation.py [--batches 64 256] [--threads 1]
 
@@ -41,14 +40,15 @@ from robustmbs.multibody import damping_derivatives
 from robustmbs.study import default_config
 from robustmbs.study._problem import (
     POINTS,
-    _damping_slopes,
-    _vertical,
     _zero_inputs,
     affine_linear_model,
     apply_design,
     build_vehicle,
     sample_parameters,
 )
+
+#: Step [N s/m] of the baseline's force differences (any value: the forces are linear in d).
+SLOPE_STEP = 1000.0
 
 
 def best_of(fn, repeat: int) -> tuple[float, object]:
@@ -90,18 +90,80 @@ def velocity_slopes(cfg, asm, params: mb.Parameters, d_ref: np.ndarray, eq: mb.E
     return tuple(((lins[1 + j].C - lins[0].C) / h, (Dv[1 + j] - Dv[0]) / h) for j in range(2))
 
 
-def affine_closed_form(cfg, params: mb.Parameters, d_ref: np.ndarray) -> dict:
-    """``affine_linear_model``'s arrays with the closed-form slopes (a local copy)."""
-    veh, asm = build_vehicle(cfg)
-    apply_design(cfg, params, d_ref)
-    bm = asm.bind(params, inputs=_zero_inputs(asm))
-    eq = mb.static_equilibrium(bm)
-    base = mb.linearize(bm, equilibrium=eq, points=veh.observation_points)
-    Dz, Dv0, D = _vertical(base)
-    out = {"M": base.M, "K": base.K, "C0": base.C, "B": base.B, "Dz": Dz, "Dv0": Dv0, "D": D}
-    for key, (Cj, Dvj) in zip(("3", "5"), closed_form_slopes(veh, bm, base), strict=True):
-        out["C" + key], out["Dv" + key] = Cj, Dvj
-    return out
+def _generalized_forces(bm: mb.BoundModel, st: mb.State, kin, t: float) -> np.ndarray:
+    """Applied forces in the tangent coordinates of the dynamic bodies (world force, body-frame
+    torque, as ``BoundModel.accelerations`` uses them), shape (S, 6 n_d)."""
+    r, R, v, W = bm._full(st, kin)
+    F, T = bm.forces(t, r, R, v, W)
+    nd = bm.nd
+    Tb = np.einsum("sbji,sbj->sbi", R[:, :nd], T[:, :nd])
+    return np.concatenate([F[:, :nd], Tb], axis=-1).reshape(bm.n_samples, 6 * nd)
+
+
+def force_difference_slopes(config, params: mb.Parameters, d_ref: np.ndarray, eq: mb.Equilibrium,
+                            base: mb.LinearModel, points) -> tuple:
+    """The study's damping slopes before the closed form (its copy, the baseline): ``(C3, Dv3),
+    (C5, Dv5)`` from force evaluations alone.
+
+    Notes
+    -----
+    With ``N`` the orthonormal tangent basis of the linearisation (``x' = N z'``) and
+    ``M_z z'' = N^T Q`` (the multipliers drop out, ``C N = 0``), a change of the dampers
+    changes only the damping forces, which are linear in the velocities and in the damping
+    coefficients: ``dC/dd_j = -N^T (dQ/dv)_j N`` exactly, where ``(dQ/dv)_j N e_k`` is the
+    difference of the applied forces at the unit tangent velocity ``N e_k`` with d_j raised by
+    h and at d_ref, divided by h (the spring forces and gravity are the same in both and
+    cancel). The change of the accelerations lies in the tangent space (the constraint terms
+    do not depend on the dampers), ``dx'' = -N M_z^-1 dC z'``, so an output point's
+    ``dDv/dd_j = -(J_P N) M_z^-1 dC/dd_j``, with ``J_P N`` its acceleration per unit tangent
+    acceleration ``N e_k``. This replaces the ``2 x 2 n_f`` evaluations of the constrained
+    accelerations that differencing two more linearisations costs by ``3 n_f`` evaluations
+    of the forces.
+    """
+    _, asm = build_vehicle(config)
+    N = base.basis
+    S, nf = N.shape[0], N.shape[-1]
+    t = eq.t
+    bms = []
+    for j in (None, 0, 1):
+        dj = d_ref.copy()
+        if j is not None:
+            dj[j] += SLOPE_STEP
+        pj = params.copy()  # a bound model reads its parameters' arrays, not a copy of them
+        apply_design(config, pj, dj)
+        bms.append(asm.bind(pj, inputs=_zero_inputs(asm)))
+    drive = tuple(x[0] for x in bms[0].drive(np.array([t])))
+    kin = bms[0].kinematics(*drive)
+    nd = bms[0].nd
+    st = eq.state.copy()
+    zero = np.zeros_like(st.v)
+    pts = []
+    for name in POINTS:
+        body, P = points[name]
+        k = asm.body_index(body)
+        s_loc = np.zeros((S, 1, 3)) if P is None else asm._local_point(
+            params, np.array([k]), np.broadcast_to(np.asarray(P, float), (S, 1, 3)))
+        pts.append((np.array([k]), s_loc))
+    st.v, st.w = zero, zero.copy()
+    y0 = [bms[0].point_kinematics(st, kin, (zero, zero), b, s_)[2][:, 0, 2] for b, s_ in pts]
+    JPN = np.empty((S, len(POINTS), nf))
+    for k in range(nf):  # J_P N: point kinematics are linear in the accelerations
+        col = N[:, :, k].reshape(S, nd, 6)
+        for o, (b, s_) in enumerate(pts):
+            acc = bms[0].point_kinematics(st, kin, (col[..., :3], col[..., 3:]), b, s_)[2][:, 0, 2]
+            JPN[:, o, k] = acc - y0[o]
+    dQ = np.empty((2, S, 6 * nd, nf))
+    for k in range(nf):
+        col = N[:, :, k].reshape(S, nd, 6)
+        st.v, st.w = col[..., :3], col[..., 3:]
+        q0 = _generalized_forces(bms[0], st, kin, t)
+        for j in range(2):
+            dQ[j, :, :, k] = (_generalized_forces(bms[1 + j], st, kin, t) - q0) / SLOPE_STEP
+    out = []
+    for j in range(2):
+        Cj = -np.einsum("snf,sng->sfg", N, dQ[j])
+        out.append((Cj, -JPN @ np.linalg.solve(base.M, Cj)))
+    return out[0], out[1]
 
 
 def _slope_diff(a: tuple, b: tuple) -> str:
@@ -156,10 +218,8 @@ def main() -> None:
             args.repeat)
         params = sample_parameters(cfg, np.arange(S), 1.0)
         t_aff, _ = best_of(lambda p=params: affine_linear_model(cfg, p, d_init), args.repeat)
-        t_slopes = max(t_aff - t_eq_k - t_lin_k, 0.0)
-        t_aff_c, _ = best_of(lambda p=params: affine_closed_form(cfg, p, d_init), args.repeat)
         apply_design(cfg, params, d_init)
-        t_sl_old, sl_old = best_of(lambda p=params, eq=eq_k, b=lin_k: _damping_slopes(
+        t_sl_old, sl_old = best_of(lambda p=params, eq=eq_k, b=lin_k: force_difference_slopes(
             cfg, p, d_init, eq, b, pts), args.repeat)
         t_sl_vel, sl_vel = best_of(lambda p=params, eq=eq_k, b=lin_k: velocity_slopes(
             cfg, asm, p, d_init, eq, b), args.repeat)
@@ -174,9 +234,9 @@ def main() -> None:
         row("linearize", t_lin_n, t_lin_k)
         row("both", t_eq_n + t_lin_n, t_eq_k + t_lin_k)
         row("linearize(velocity_only=True)", t_vel_n, t_vel_k)
-        row("affine_linear_model (study) *", t_eq_n + t_lin_n + t_slopes, t_aff)
-        print(f"    * its numpy column estimated: numpy 'both' + the study's damping slopes "
-              f"({1e3 * t_slopes / S:.2f} ms/sample, numpy force evaluations)")
+        row("affine_linear_model (study) *", t_eq_n + t_lin_n + t_sl_old, t_aff)
+        print(f"    * before: numpy 'both' + the force-difference slopes ({1e3 * t_sl_old / S:.2f} ms/sample); "
+              "now: compiled + the closed form")
         diffs = []
         for name in ("M", "K", "C", "B"):
             a, b = getattr(lin_k, name), getattr(lin_n, name)
@@ -184,13 +244,11 @@ def main() -> None:
         dr = np.max(np.abs(eq_k.state.r - eq_n.state.r))
         print(f"  max relative difference, compiled vs numpy: {', '.join(diffs)}; "
               f"equilibrium positions {dr:.1e} m; iterations {eq_k.iterations} and {eq_n.iterations}")
-        print(f"  damping slopes [ms/sample]: present {1e3 * t_sl_old / S:.3f}; two velocity-only "
+        print(f"  damping slopes [ms/sample]: force differences {1e3 * t_sl_old / S:.3f}; two velocity-only "
               f"linearisations {1e3 * t_sl_vel / S:.3f} ({t_sl_old / t_sl_vel:.1f}x); closed form "
               f"{1e3 * t_sl_cf / S:.4f} ({t_sl_old / t_sl_cf:.0f}x)")
-        print(f"    vs present: velocity-only {_slope_diff(sl_old, sl_vel)}")
-        print(f"    vs present: closed form   {_slope_diff(sl_old, sl_cf)}")
-        print(f"  affine_linear_model [ms/sample]: present {1e3 * t_aff / S:.2f}, with the "
-              f"closed-form slopes {1e3 * t_aff_c / S:.2f} ({t_aff / t_aff_c:.1f}x)")
+        print(f"    vs force differences: velocity-only {_slope_diff(sl_old, sl_vel)}")
+        print(f"    vs force differences: closed form   {_slope_diff(sl_old, sl_cf)}")
 
 
 if __name__ == "__main__":

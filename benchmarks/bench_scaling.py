@@ -1,16 +1,21 @@
 """Monte Carlo throughput on 1 and 2 local workers and a Dask LocalCluster, and flat memory.
 
-1. Throughput (samples/s) of a real evaluator, the study's linearisation of the reference
-   vehicle (``LinearisationEvaluator``: static equilibrium, linearisation, damping slopes),
-   with SerialExecutor, ProcessExecutor(1), ProcessExecutor(2) and a Dask LocalCluster of 2
-   workers with 1 thread each; speed-up against serial. Worker start-up is excluded (each
-   executor is warmed on one block first), as a long run amortises it.
+1. Throughput (samples/s) of a real evaluator with SerialExecutor, ProcessExecutor(1),
+   ProcessExecutor(2) and a Dask LocalCluster of 2 workers with 1 thread each; speed-up
+   against serial. ``--evaluator time`` (default): the paper's method, the study's
+   ``TimeDomainEvaluator`` (nonlinear integration of the reference vehicle at 1/512 s on its
+   own road, periodogram, G) on records of ``--duration`` s; ``linearisation``: the study's
+   ``LinearisationEvaluator`` (2 ms of compiled work per sample and 50 kB of results: the
+   transfer to the driver then weighs). One numba thread per process, so that serial is one
+   core. Worker start-up is excluded (each executor is warmed on one block first), as a
+   long run amortises it.
 2. Memory: peak RSS of ``run_monte_carlo(..., store=..., keep_in_memory=False)`` as the sample
    count grows (256, 1024, 4096), with a cheap evaluator producing a 4000-float PSD per sample;
    each run in a fresh process, so that its peak is its own. The store grows with n, the
    peak must not.
 
-    .venv/bin/python benchmarks/bench_scaling.py [--samples 32] [--block 8]
+    .venv/bin/python benchmarks/bench_scaling.py [--evaluator time|linearisation] [--samples 32]
+        [--block 8] [--duration 40]
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import tempfile
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one BLAS thread per worker process
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # one kernel thread per process: serial is one core
 
 import numpy as np
 from _common import machine_note
@@ -36,7 +42,7 @@ from robustmbs.stochastic import (
     run_monte_carlo,
 )
 from robustmbs.study import default_config
-from robustmbs.study._problem import LinearisationEvaluator
+from robustmbs.study._problem import LinearisationEvaluator, TimeDomainEvaluator
 
 
 def psd_evaluator(block):
@@ -56,9 +62,13 @@ def _memory_child(n: int, store: str) -> None:
     print(json.dumps({"n": n, "peak_rss_mb": peak, "store_mb": size, "n_ok": int(res.n_ok)}))
 
 
-def throughput(n: int, block: int) -> None:
+def throughput(n: int, block: int, evaluator: str, duration: float) -> None:
     cfg = default_config()
-    ev = LinearisationEvaluator(cfg, 1.0, tuple(cfg.design.d_init))
+    if evaluator == "time":
+        cfg = cfg.with_changes("budget", time_duration=duration, time_transient=min(2.0, duration / 2))
+        ev = TimeDomainEvaluator(cfg, (tuple(cfg.design.d_init),), 6.12, 1.0)
+    else:
+        ev = LinearisationEvaluator(cfg, 1.0, tuple(cfg.design.d_init))
     rows = []
     makers = [("serial", SerialExecutor), ("process x1", lambda: ProcessExecutor(1)),
               ("process x2", lambda: ProcessExecutor(2)),
@@ -82,13 +92,17 @@ def main() -> None:
         _memory_child(int(sys.argv[2]), sys.argv[3])
         return
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--evaluator", choices=["time", "linearisation"], default="time")
     ap.add_argument("--samples", type=int, default=32)
     ap.add_argument("--block", type=int, default=8)
+    ap.add_argument("--duration", type=float, default=40.0, help="time records [s] (--evaluator time)")
     ap.add_argument("--memory-sizes", type=int, nargs="*", default=[256, 1024, 4096])
     args = ap.parse_args()
     print(machine_note())
-    print(f"throughput of the study's linearisation evaluator, {args.samples} samples in blocks of {args.block}:")
-    throughput(args.samples, args.block)
+    what = (f"the time path ({args.duration:g} s records at 1/512 s)" if args.evaluator == "time"
+            else "the study's linearisation")
+    print(f"throughput of {what}, {args.samples} samples in blocks of {args.block}:")
+    throughput(args.samples, args.block, args.evaluator, args.duration)
     print("memory of run_monte_carlo(keep_in_memory=False), 4000-float PSD per sample, blocks of 64:")
     for n in args.memory_sizes:
         with tempfile.TemporaryDirectory() as d:
