@@ -278,6 +278,18 @@ def transfer_functions(
     return np.concatenate(out, axis=0)
 
 
+def state_matrix(M: np.ndarray, C: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First-order state matrix ``A = [[0, I], [-M^-1 K, -M^-1 C]]`` (S, 2n, 2n) of
+    ``x = [z, z']`` and ``M^-1`` (S, n, n), for ``M, C, K`` of shape (S, n, n)."""
+    n = M.shape[-1]
+    Minv = np.linalg.inv(M)
+    A = np.zeros((M.shape[0], 2 * n, 2 * n))
+    A[:, :n, n:] = np.eye(n)
+    A[:, n:, :n] = -Minv @ K
+    A[:, n:, n:] = -Minv @ C
+    return A, Minv
+
+
 def _transfer(M, C, K, B, Dz, Dv, D, ff, method):
     S, n = M.shape[0], M.shape[-1]
     n_out, nu = Dz.shape[1], B.shape[-1]
@@ -289,11 +301,7 @@ def _transfer(M, C, K, B, Dz, Dv, D, ff, method):
         H += powers[k, None, :, None, None] * D[:, None, k]
     direct = np.ones(S, dtype=bool) if method == "direct" else np.zeros(S, dtype=bool)
     if method == "modal":
-        Minv = np.linalg.inv(M)
-        A = np.zeros((S, 2 * n, 2 * n))
-        A[:, :n, n:] = np.eye(n)
-        A[:, n:, :n] = -Minv @ K
-        A[:, n:, n:] = -Minv @ C
+        A, Minv = state_matrix(M, C, K)
         orders = [k for k in range(3) if np.any(B[:, k] != 0)]
         lam, V = np.linalg.eig(A)
         Vi, bad = _inverse_if_well_conditioned(V)
@@ -532,11 +540,7 @@ def _transfer_rank_update(M, C, K, B, Dz, Dv, D, ff, dC, dDv, a):
         return H
     P, Q = _thin_factors(dC)
     r = P.shape[-1]
-    Minv = np.linalg.inv(M)
-    A = np.zeros((S, N, N))
-    A[:, :n, n:] = np.eye(n)
-    A[:, n:, :n] = -Minv @ K
-    A[:, n:, n:] = -Minv @ C
+    A, Minv = state_matrix(M, C, K)
     lam, V = np.linalg.eig(A)
     Vi, bad = _inverse_if_well_conditioned(V)
     orders = [k for k in range(3) if np.any(B[:, k] != 0)]

@@ -32,7 +32,13 @@ from robustmbs._typing import ArrayLike, FloatArray
 from robustmbs._validation import as_finite_array, check_nonnegative
 from robustmbs.errors import InputError, ProblemCollector
 from robustmbs.solvers import _power_kernels as _k
-from robustmbs.solvers._frequency import _MAX_EIGVEC_CONDITION, _frequencies, _thin_factors, _transfer
+from robustmbs.solvers._frequency import (
+    _MAX_EIGVEC_CONDITION,
+    _frequencies,
+    _thin_factors,
+    _transfer,
+    state_matrix,
+)
 
 __all__ = ["OutputPower", "OutputPowerFamily", "delayed_inputs_mixing", "weighted_output_power"]
 
@@ -198,13 +204,7 @@ def _direct_power(M, C, K, B, Dz, Dv, D, ff, w, L) -> np.ndarray:
 
 def _eigenvalue_stats(M: np.ndarray, C: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """max Re(lambda) and max |lambda| of the state matrices (for samples solved directly)."""
-    n = M.shape[-1]
-    Minv = np.linalg.inv(M)
-    A = np.zeros((M.shape[0], 2 * n, 2 * n))
-    A[:, :n, n:] = np.eye(n)
-    A[:, n:, :n] = -Minv @ K
-    A[:, n:, n:] = -Minv @ C
-    lam = np.linalg.eigvals(A)
+    lam = np.linalg.eigvals(state_matrix(M, C, K)[0])
     return lam.real.max(axis=-1), np.abs(lam).max(axis=-1)
 
 
