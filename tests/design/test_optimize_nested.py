@@ -42,7 +42,25 @@ def test_nested_evaluates_few_outer_values(toy):
 def test_nested_budget_reported(toy):
     # an inner budget too small to converge is reported, not hidden
     res = optimize(toy.performance, BOX, target=TARGET, method="nested", options={"inner_maxiter": 2})
-    assert not res.success and "inner_maxiter" in res.message
+    assert not res.success and "inner search(es) did not converge" in res.message
+
+
+def test_nested_follows_a_minimum_outside_the_first_window():
+    # A narrow valley b = 0.25 a + 0.1 with its minimum at a = 2.6 (D = 0 there, exactly):
+    # the 7 x 7 map's best point is far from it along a, outside the first window (two map
+    # steps in a, one in b), so the windows must move. Reference: the closed-form minimiser
+    # (2.6, 0.75), to 20 xatol of the width; Nelder-Mead from the same map finds it too.
+    xi = np.random.default_rng(5).standard_normal((50, 2)) * 1e-9  # CRN rows, negligible spread
+
+    def perf(d, level=1.0):
+        a, b = d
+        return np.array([10.0 * (b - 0.25 * a - 0.1), a - 2.6])[None] + xi
+
+    m = cost_map(perf, BOX, target=[0.0, 0.0], n_grid=7)
+    for outer in (0, 1):
+        res = optimize(perf, BOX, target=[0.0, 0.0], method="nested", cost_map=m, options={"outer": outer})
+        assert res.success, res.message
+        np.testing.assert_allclose(res.d_opt, [2.6, 0.75], atol=20 * 1e-4 * 3.0)
 
 
 def test_nested_on_the_boundary(toy):

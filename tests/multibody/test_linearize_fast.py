@@ -27,8 +27,6 @@ import pytest
 from robustmbs import multibody as mb
 from robustmbs.errors import InputError, SimulationError
 from robustmbs.models import quarter_car, reference_vehicle
-
-# re-exported by robustmbs.multibody once its __init__ lists it (not this change's file)
 from robustmbs.multibody import damping_derivatives
 
 TOL = 1e-8  # compiled vs numpy, relative to the largest entry (module notes)

@@ -176,6 +176,7 @@ def test_critically_damped_oscillator_still_matches_closed_form():
     f, wq = gl_log_rule(1e-6, 1e3, 80)
     r = weighted_output_power(*base_excited_oscillator(1.0), f, wq / (2 * np.pi * f) ** 4, np.ones((1, 1)))
     tails = 1e-6 + 4.0 / (4 * np.pi**2 * 1e3)
+    assert r.direct[0]
     assert abs((r.power[0, 0] + tails) / (5.0 / 8.0) - 1) < 1e-6
 
 

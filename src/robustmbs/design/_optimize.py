@@ -283,8 +283,10 @@ def optimize(
     parabolic steps, to ``xatol`` in the unit box). With a ``cost_map`` the outer search
     runs over the map's cells next to its best point (one grid step either side) and each
     inner search over two steps either side (the inner minimiser moves with the outer
-    value); without one, over the whole box. Like every local search it finds the minimum
-    that the map's best point leads to.
+    value); without one, over the whole box. A search that ends next to its window's edge
+    (not the box's) moves the window there, doubled, and searches again, so that a minimum
+    outside the first window is followed; like every local search it finds the minimum that
+    the map's best point leads to.
 
     Examples
     --------
@@ -416,18 +418,44 @@ def _nested(
                 best["f"], best["u"] = v, u.copy()
             return v
 
-        r = sopt.minimize_scalar(f, bounds=inner_b, method="bounded",
-                                 options={"xatol": xatol, "maxiter": inner_maxiter})
-        inner_ok.append(bool(r.success))
+        r, ok = _window_min(f, inner_b, xatol, inner_maxiter)
+        inner_ok.append(ok)
         return float(r.fun)
 
-    r = sopt.minimize_scalar(profile, bounds=outer_b, method="bounded",
-                             options={"xatol": xatol, "maxiter": maxiter})
-    success = bool(r.success) and all(inner_ok)
+    r, outer_ok = _window_min(profile, outer_b, xatol, maxiter)
+    success = outer_ok and all(inner_ok)
     n_bad = inner_ok.count(False)
-    message = str(r.message) if not n_bad else f"{r.message}; {n_bad} inner search(es) hit inner_maxiter"
+    message = str(r.message)
+    if not outer_ok:
+        message += "; the outer search did not converge inside the box (budget or window moves)"
+    if n_bad:
+        message += f"; {n_bad} inner search(es) did not converge (inner_maxiter or window moves)"
     return sopt.OptimizeResult(x=best["u"], fun=best["f"], success=success, status=0 if success else 1,
                                message=message, nit=int(getattr(r, "nit", 0) or 0))
+
+
+#: Times a "nested" search window may move before the search gives up (each move doubles it).
+_WINDOW_MOVES = 6
+
+
+def _window_min(f: Any, bounds: tuple[float, float], xatol: float, maxiter: int
+                ) -> tuple[sopt.OptimizeResult, bool]:
+    """Bounded Brent in a window of the unit interval that follows the minimum.
+
+    A bounded search returns a point next to its window's edge when the minimum lies beyond
+    it; then (unless that edge is the box's own) the window is doubled about that point and
+    searched again, at most ``_WINDOW_MOVES`` times. Returns the last result and whether it
+    converged strictly inside its window (or onto the box's bound)."""
+    lo, hi = bounds
+    for _ in range(_WINDOW_MOVES + 1):
+        r = sopt.minimize_scalar(f, bounds=(lo, hi), method="bounded",
+                                 options={"xatol": xatol, "maxiter": maxiter})
+        x, width, near = float(r.x), hi - lo, 3.0 * xatol
+        at_edge = (x - lo < near and lo > 0.0) or (hi - x < near and hi < 1.0)
+        if not at_edge:
+            return r, bool(r.success)
+        lo, hi = max(0.0, x - width), min(1.0, x + width)
+    return r, False
 
 
 def neighbour_points(box: Box, d: FloatArray, step: float) -> list[tuple[int, int, FloatArray]]:

@@ -715,6 +715,12 @@ def damping_derivatives(
     dampers) and 2 points, where one ``linearize(velocity_only=True)`` takes 0.4 ms
     compiled (benchmarks/bench_linearisation.py).
 
+    Only ``C`` and the outputs' ``Dv`` are returned. A member with a point on a driven
+    massless body (a tyre on its road follower) also changes the input matrix of ``u'``
+    (``B[:, 1]``) and the outputs' ``u'`` feed-through, which are not derived here: an affine
+    model in such a coefficient needs those from two linearisations. (The study's d3 and d5
+    join dynamic bodies only.)
+
     Examples
     --------
     >>> from robustmbs.models import quarter_car

@@ -203,9 +203,17 @@ def _direct_power(M, C, K, B, Dz, Dv, D, ff, w, L) -> np.ndarray:
 
 
 def _eigenvalue_stats(M: np.ndarray, C: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """max Re(lambda) and max |lambda| of the state matrices (for samples solved directly)."""
-    lam = np.linalg.eigvals(state_matrix(M, C, K)[0])
-    return lam.real.max(axis=-1), np.abs(lam).max(axis=-1)
+    """max Re(lambda) and max |lambda| of the state matrices (for samples solved directly);
+    NaN for a sample whose M is singular or whose eigenvalues LAPACK cannot find, so that one
+    such sample does not stop the batch."""
+    maxre, scale = np.full(M.shape[0], np.nan), np.full(M.shape[0], np.nan)
+    for s in range(M.shape[0]):  # the rare samples of the fallback: a loop costs nothing here
+        try:
+            lam = np.linalg.eigvals(state_matrix(M[s : s + 1], C[s : s + 1], K[s : s + 1])[0])[0]
+        except np.linalg.LinAlgError:
+            continue
+        maxre[s], scale[s] = lam.real.max(), np.abs(lam).max()
+    return maxre, scale
 
 
 # -- one model per sample -------------------------------------------------------------------
@@ -540,6 +548,14 @@ class OutputPowerFamily:
         OutputPower
             ``power`` (S, n_a, n_out), ``scales``, ``rechecked``; ``unstable`` and
             ``direct`` of the base.
+
+        Notes
+        -----
+        Stability is known at the base (``a = 0``) and for the pairs recomputed by the plain
+        path (NaN power where unstable); other scales are not checked. A family of passive
+        changes (``dC`` positive semi-definite, ``C + a dC`` too: dampers with non-negative
+        coefficients) keeps a stable base stable; for scales that make a damping negative,
+        check with :func:`weighted_output_power`.
         """
         a = as_finite_array("scales", scales)
         if a.ndim != 1 or a.size < 1:
@@ -562,6 +578,7 @@ class OutputPowerFamily:
             ff, w, L = self._rule
             res = weighted_output_power(M[si], C[si] + aa * self._dC[si], K[si], B[si], Dz[si], dv, D[si],
                                         ff, w, L, threads=self.threads)
-            power[si, ji] = res.power
+            # a pair recomputed by the plain path knows its own stability: unstable is no power
+            power[si, ji] = np.where(res.unstable[:, None], np.nan, res.power)
         return OutputPower(power=power, unstable=self.unstable.copy(), direct=self.direct.copy(), scales=a,
                            rechecked=redo & ~self.direct[:, None])

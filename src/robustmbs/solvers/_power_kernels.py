@@ -121,8 +121,11 @@ def sample_blocks(M, C, K, B, orders, Rz, Rv, P, D, omega, max_cond, dgeev, Yt):
     for k in range(N):
         maxre = max(maxre, wr[k])
         scale = max(scale, np.hypot(wr[k], wi[k]))
-    # V^-1 through V^T (= vt, C-ordered); the 1-norm condition number flags defective or
-    # nearly defective eigenvalues, where the modal form would lose accuracy
+    # V^-1 through V^T (= vt, C-ordered); the 1-norm condition number ||V||_1 ||V^-1||_1
+    # flags defective or nearly defective eigenvalues, where the modal form would lose
+    # accuracy. V is LAPACK's real storage of the eigenvectors (a conjugate pair as its real
+    # and imaginary parts): a real similarity of the complex V by 2 x 2 blocks, whose
+    # condition number is the complex one's within a factor of 2.
     try:
         vit = np.linalg.inv(vt)  # (V^T)^-1 = (V^-1)^T
     except Exception:  # singular V: no modal form
@@ -133,8 +136,8 @@ def sample_blocks(M, C, K, B, orders, Rz, Rv, P, D, omega, max_cond, dgeev, Yt):
         a = 0.0
         b = 0.0
         for i in range(N):
-            a += abs(vt[k, i])
-            b += abs(vit[i, k])
+            a += abs(vt[k, i])  # column k of V
+            b += abs(vit[k, i])  # column k of V^-1 (row k of its transpose)
         nv = max(nv, a)
         ni = max(ni, b)
     if not (nv * ni <= max_cond):

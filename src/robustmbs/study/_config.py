@@ -280,7 +280,7 @@ class DesignConfig(_Section):
     box: BoxConfig = BoxConfig()
     target: tuple[NonNegativeFloat, NonNegativeFloat] = (0.0, 0.0)
     method: Literal["Nelder-Mead", "Powell", "L-BFGS-B", "nested"] = "nested"
-    #: the optimiser's tolerance on d, a fraction of each box width (robustmbs.design.optimize's
+    #: the optimiser's tolerance on d, whichever the method, a fraction of each box width (optimize's
     #: ``xtol``): 1e-3 of the box is 3.8 and 1.9 N s/m, 50 times below the +/-5 % neighbours at
     #: which the Monte Carlo still tells the optimum apart
     xtol: Annotated[float, Field(gt=0.0, lt=0.1)] = 1e-3

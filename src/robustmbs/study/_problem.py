@@ -852,6 +852,7 @@ class RideComfortProblem:
         self.lines = int(lines)
         self._lines: collections.OrderedDict[tuple[float, float], ComfortLine] = collections.OrderedDict()
         self._copies: dict[float, int] = {}
+        self._solved_banks: dict[float, LinearBank] = {}
         self.speed = float(speed)
         self.n_samples = int(n_samples)
         self._bank_fn = bank
@@ -866,17 +867,24 @@ class RideComfortProblem:
         self._factors: dict[tuple[float, int | None, int | None], tuple[np.ndarray, np.ndarray]] = {}
 
     def bank(self, level: float) -> LinearBank:
-        """The first ``n_samples`` of the level's bank; a bank whose samples are all one and
-        the same model (level 0: the nominal model repeated) is kept as that one sample, and
-        every G is repeated to ``n_samples`` rows (the same numbers at 1/N of the cost)."""
+        """The first ``n_samples`` of the level's bank (read once per level)."""
         level = float(level)
         if level not in self._banks:
-            b = self._bank_fn(level).head(self.n_samples)
+            self._banks[level] = self._bank_fn(level).head(self.n_samples)
+        return self._banks[level]
+
+    def _solved(self, level: float) -> LinearBank:
+        """The bank the solvers see: :meth:`bank`, or, when its samples are all one and the
+        same model (level 0: the nominal model repeated), that one sample; every G is then
+        repeated to ``n_samples`` rows (:meth:`_repeat`: the same numbers at 1/N of the cost)."""
+        level = float(level)
+        if level not in self._copies:
+            b = self.bank(level)
             same = b.n_samples > 1 and bool(np.all(b.ok)) and all(
                 bool(np.all(v == v[:1])) for v in b.arrays.values())
             self._copies[level] = b.n_samples if same else 1
-            self._banks[level] = b.head(1) if same else b
-        return self._banks[level]
+            self._solved_banks[level] = b.head(1) if same else b
+        return self._solved_banks[level]
 
     def _repeat(self, level: float, G: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """G (n, N, 2) and ok (n, N) with a repeated bank's one sample repeated N times."""
@@ -888,7 +896,7 @@ class RideComfortProblem:
     def psd(self, ds: Any, level: float, f: np.ndarray | None = None, *, rank_update: bool = False
             ) -> np.ndarray:
         """PSDs (n_designs, N, 2, n_f) on ``f`` (default: the nodes of the Eq. 7 rule)."""
-        S = self.bank(level).psd(ds, self.f if f is None else f, speed=self.speed,
+        S = self._solved(level).psd(ds, self.f if f is None else f, speed=self.speed,
                                  wheelbase=self.wheelbase, road=self.road, threads=self.threads,
                                  rank_update=rank_update)
         return np.repeat(S, self._copies.get(float(level), 1), axis=1)
@@ -916,7 +924,7 @@ class RideComfortProblem:
 
     def _family(self, level: float, d5: float, samples: slice = slice(None)) -> OutputPowerFamily:
         """The family over d3 at ``d5`` (base: d3 = d3_ref) of the valid samples ``samples``."""
-        bank = self.bank(level)
+        bank = self._solved(level)
         _, arrays = bank.valid
         dd5 = d5 - bank.d_ref[1]
         sub = {k: v[samples] for k, v in arrays.items()}
@@ -930,7 +938,7 @@ class RideComfortProblem:
 
     def _grouped(self, level: float, d5: float, d3s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_plain` for designs sharing ``d5``: one family per chunk of samples."""
-        bank = self.bank(level)
+        bank = self._solved(level)
         S = bank.valid[0].size
         power = np.empty((d3s.size, S, len(POINTS)))
         stable = np.empty((d3s.size, S), dtype=bool)
@@ -966,7 +974,7 @@ class RideComfortProblem:
                     parts.update({int(j): (G_rest[k : k + 1], ok_rest[k : k + 1]) for k, j in enumerate(rest)})
                 return (np.concatenate([parts[j][0] for j in range(ds.shape[0])]),
                         np.concatenate([parts[j][1] for j in range(ds.shape[0])]))
-        bank = self.bank(level)
+        bank = self._solved(level)
         good, arrays = bank.valid
         nds = ds.shape[0]
         G = np.full((nds, bank.n_samples, len(POINTS)), np.nan)
@@ -1050,7 +1058,7 @@ class ComfortLine:
         self.problem = problem
         self.d5 = d5
         self.level = level
-        bank = problem.bank(level)
+        bank = problem._solved(level)
         self._good = bank.valid[0]
         self._n = bank.n_samples
         self._d_ref = np.asarray(bank.d_ref, float)

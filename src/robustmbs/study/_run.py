@@ -389,7 +389,8 @@ def run_study(config: StudyConfig, *, out: str | Path = "robustmbs-results", res
             p_psd = RideComfortProblem(cfg, speed=speed, bank=bank, n_samples=min(b.time_samples, b.table_samples),
                                        threads=workers)
             psd_freq = p_psd.psd(np.stack([d_init, d_opt]), level, f=acc_f)  # (2, n_time, 2, n_f)
-            psd_freq_mean = np.nanmean(psd_freq, axis=1)
+            # the samples the time path kept (its failed runs are out of its mean)
+            psd_freq_mean = np.nanmean(psd_freq[:, ok_time[: psd_freq.shape[1]]], axis=1)
             road_data = _road_realisation(cfg, speed)
         with _Stage("robustness", timings, prog):
             levels = tuple(float(x) for x in b.robustness_levels)
