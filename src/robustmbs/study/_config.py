@@ -316,7 +316,7 @@ class SolverConfig(_Section):
 
 
 class BudgetConfig(_Section):
-    """How many samples and designs each stage spends (default: minutes on a laptop).
+    """How many samples and designs each stage spends (default: under a minute on 2 cores).
 
     ``time_duration`` and ``time_dt`` shorten the time records of the verification runs
     below the road's ``duration``/``dt`` (None: the road's); ``--full`` uses the road's.
