@@ -42,6 +42,7 @@ from _common import machine_note
 from robustmbs.comfort import weighted_rms
 from robustmbs.solvers import OutputPowerFamily
 from robustmbs.solvers import _power_kernels as kernels
+from robustmbs.solvers._frequency import state_matrix
 from robustmbs.study import calibrate_speed, default_config
 from robustmbs.study._problem import (
     LinearBank,
@@ -136,12 +137,7 @@ def main() -> None:
 
     # 3. the floor: the eigendecomposition alone
     M, K, C = bank_arrays["M"][:256], bank_arrays["K"][:256], bank_arrays["C0"][:256]
-    n = M.shape[-1]
-    Minv = np.linalg.inv(M)
-    A = np.zeros((M.shape[0], 2 * n, 2 * n))
-    A[:, :n, n:] = np.eye(n)
-    A[:, n:, :n] = -Minv @ K
-    A[:, n:, n:] = -Minv @ C
+    A, _ = state_matrix(M, C, K)
     AT = np.ascontiguousarray(np.swapaxes(A, 1, 2))
 
     def eigs():
@@ -150,7 +146,7 @@ def main() -> None:
 
     eigs()
     t_eig = best_of(eigs) / AT.shape[0]
-    print(f"  floor: LAPACK dgeev of the {2 * n} x {2 * n} state matrix alone, {1e3 * t_eig:.2f} ms/sample "
+    print(f"  floor: LAPACK dgeev of the {A.shape[-1]} x {A.shape[-1]} state matrix alone, {1e3 * t_eig:.2f} ms/sample "
           f"-> {t_eig * N:.2f} s on 1 thread, {t_eig * N / 2:.2f} s on 2 ideally")
 
     # 4. the cost map, 21 x 21 designs x S samples

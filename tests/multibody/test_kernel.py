@@ -16,7 +16,7 @@ import pytest
 
 from robustmbs import multibody as mb
 from robustmbs.errors import InputError
-from robustmbs.models import quarter_car, reference_vehicle
+from robustmbs.models import quarter_car
 from robustmbs.multibody import _kernel
 
 DT = 1.0 / 512.0
@@ -46,20 +46,10 @@ def _road(S, n, seed, scale=0.01):
 
 
 @pytest.fixture(scope="module")
-def vehicle_batch():
-    """Reference vehicle, 3 samples with different masses, centres of mass, tyres, dampers."""
-    veh = reference_vehicle()
-    asm = veh.model.assemble()
-    S = 3
-    p = asm.parameters(S)
-    p.set_body("body", mass=[1250.0, 1380.0, 1120.0],
-               com_offset=[(0, 0, 0), (0.04, -0.03, 0.015), (-0.05, 0.02, -0.01)])
-    p.set_body("seat_fl", mass=[85.0, 100.0, 70.0], inertia=[np.diag([5.0, 4.5, 3.0]),
-               np.diag([6.0, 5.0, 3.5]), np.diag([4.0, 4.0, 2.5])])
-    p.set_element("tyre_fl", stiffness=[(1e5, 1e5, 1.9e5), (1e5, 1e5, 2.2e5), (1e5, 1e5, 1.6e5)],
-                  damping=[(400, 400, 150), (400, 400, 120), (400, 400, 180)])
-    p.set_element("suspension_rr", damping=[(0, 0, 2217.0), (0, 0, 900.0), (0, 0, 3500.0)])
-    n = 400
+def vehicle_batch(varied_vehicle):
+    """Reference vehicle, 3 samples (conftest.varied_vehicle) on rough roads."""
+    veh, asm, p = varied_vehicle
+    S, n = p.n_samples, 400
     inputs = {name: mb.Signal(_road(S, n, k), dt=DT) for k, name in enumerate(veh.inputs)}
     return veh, asm, p, inputs
 
