@@ -11,6 +11,8 @@ projections converge fully and only round-off (~1e-12 relative) is left; single-
 runs, where the two rules coincide, are compared at the default tolerance.
 """
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -101,6 +103,60 @@ def test_batch_equals_per_sample_loop(vehicle_batch):
         one = mb.simulate(veh.model, method="rk4-numba", params=ps, inputs=inp, **kw)
         for key, arr in batch.data.items():
             np.testing.assert_array_equal(one.data[key][0], arr[s], err_msg=key)
+
+
+def test_samples_sharing_a_road_share_the_massless_bodies_motion(vehicle_batch):
+    # The designs of a study's sample share its road: the kernel computes the road
+    # followers' motion once per group of samples with bit-equal drive and rows
+    # (_kernel._groups). Oracle: each sample run alone, where it is its own group; exact
+    # equality is expected (the same operations on the same numbers).
+    veh, asm, _p, inputs = vehicle_batch
+    damper, scales = veh.suspension_dampers[0], [0.4, 1.1, 0.6, 0.6]
+    p = asm.parameters(4)
+    kind, k = asm.element_index(damper)
+    nominal = getattr(p, kind)["damping"][0, k].copy()
+    dampings = [c * nominal for c in scales]
+    p.set_element(damper, damping=np.stack(dampings))
+    road = {k: s.values[0] for k, s in inputs.items()}
+    other = {k: s.values[1] for k, s in inputs.items()}
+    third = {k: s.values[2] for k, s in inputs.items()}
+    rows = [road, other, road, third]  # samples 0 and 2 share a road; 1 and 3 differ
+    batch_in = {k: mb.Signal(np.stack([r[k] for r in rows]), dt=DT) for k in veh.inputs}
+    bm = asm.bind(p, inputs=batch_in)
+    _, _, KN, _ = _kernel._pack(bm)
+    f, df, ddf = _kernel._drive_arrays(bm, np.arange(5) * DT)
+    order, gstart = _kernel._groups(KN, f, df, ddf)
+    groups = [sorted(order[a:b].tolist()) for a, b in itertools.pairwise(gstart)]
+    assert sorted(groups) == [[0, 2], [1], [3]]
+    kw = dict(t_end=0.4, dt=DT, initial="equilibrium", points=veh.observation_points)
+    batch = mb.simulate(veh.model, method="rk4-numba", params=p, inputs=batch_in, **kw)
+    assert np.all(batch.ok)
+    for s in range(4):
+        ps = asm.parameters(1)
+        ps.set_element(damper, damping=[dampings[s]])
+        inp = {k: mb.Signal(rows[s][k], dt=DT) for k in veh.inputs}
+        one = mb.simulate(veh.model, method="rk4-numba", params=ps, inputs=inp, **kw)
+        for key, arr in batch.data.items():
+            np.testing.assert_array_equal(one.data[key][0], arr[s], err_msg=key)
+    # the two samples of the shared road really differ (their dampers do)
+    acc = batch.point("P1", "acc")[:, :, 2]
+    assert np.abs(acc[0] - acc[2]).max() > 1e-3
+
+
+def test_kinematics_table_reports_the_first_failing_point(vehicle_batch):
+    # The motion table of a chunk stops at the first point where the followers' Newton
+    # fails (a non-finite drive value here, which Signal itself refuses, so the drive
+    # arrays are edited: a NaN residual must count as not converged), the point from which
+    # _steps stops every sample of the group with status 2 (STATUS_KINEMATICS).
+    _veh, asm, p, inputs = vehicle_batch
+    bm = asm.bind(p, inputs=inputs)
+    _, _, KN, _ = _kernel._pack(bm)
+    f, df, ddf = _kernel._drive_arrays(bm, np.arange(9) * 0.5 * DT)
+    KNs = KN[:4] + tuple(x[0] for x in KN[4:8]) + KN[8:]
+    tab = tuple(np.zeros((9, bm.nk, 3, 3) if q == 1 else (9, bm.nk, 3)) for q in range(6))
+    assert _kernel._kin_table(bm.nb, KNs, f[0], df[0], ddf[0], _kernel._kin_wk(bm.nb, KNs), tab) == 9
+    f[0, 5, 0] = np.nan
+    assert _kernel._kin_table(bm.nb, KNs, f[0], df[0], ddf[0], _kernel._kin_wk(bm.nb, KNs), tab) == 5
 
 
 def test_kinematics_of_massless_bodies_equal_numpy(vehicle_batch):
