@@ -9,7 +9,10 @@ Prints, in one run:
    then ``weighted_rms``, the trapezoid) and by ``RideComfortProblem.performance_batch``
    (``robustmbs.solvers.weighted_output_power``), on 1 and 2 threads, their ratio and how
    far apart their G are (the baseline's quadrature error);
-3. the eigendecomposition alone (LAPACK dgeev per sample), the floor of the new path;
+3. the floor of the new path: LAPACK dgeev alone per sample, and the modal form alone
+   (``R V``, ``V^-1 G``) by each route: dgeev and a dense inverse (the former route, now
+   the fallback), and the real Schur route that the solvers take (dgebal, dgehrd, dormhr,
+   dlahqr carrying only the output and input rows, dtrevc, a block back-substitution);
 4. the 21 x 21 cost map x 500 samples: the baseline's rank-update path extrapolated from
    one d5 column, the new grouped path measured (``--map-samples``);
 5. the family (``OutputPowerFamily``): the build per sample and the cost per further scale;
@@ -41,6 +44,7 @@ from _common import machine_note
 
 from robustmbs.comfort import weighted_rms
 from robustmbs.solvers import OutputPowerFamily
+from robustmbs.solvers import _power as power_module
 from robustmbs.solvers import _power_kernels as kernels
 from robustmbs.solvers._frequency import state_matrix
 from robustmbs.study import calibrate_speed, default_config
@@ -125,6 +129,12 @@ def main() -> None:
     t_new = {t: best_of(lambda t=t: probs[t].performance_batch(d, 1.0)) for t in (1, 2)}
     G_old = baseline_performance(cfg, bank_arrays, d_init, d, f_old, threads=2, **kw)
     G_new, _ = probs[2].performance_batch(d, 1.0)
+    power_module._MODAL_ROUTE = kernels.ROUTE_DGEEV  # the same path on the former modal route
+    try:
+        t_geev = {t: best_of(lambda t=t: probs[t].performance_batch(d, 1.0)) for t in (1, 2)}
+        G_geev, _ = probs[2].performance_batch(d, 1.0)
+    finally:
+        power_module._MODAL_ROUTE = kernels.ROUTE_SCHUR
     print(f"\n1 design x {N} samples (G1, G2 of every sample, after the linearisation):")
     print(f"  baseline: PSDs on {f_old.size} log-spaced points + trapezoid, 1 thread  {t_old[1]:.2f} s")
     print(f"  baseline,                                             2 threads {t_old[2]:.2f} s")
@@ -132,10 +142,12 @@ def main() -> None:
           f"({t_old[1] / t_new[1]:.1f}x)")
     print(f"  new,                                                  2 threads {t_new[2]:.2f} s "
           f"({t_old[2] / t_new[2]:.1f}x)")
+    print(f"  new on the former dgeev route (for comparison): 1 thread {t_geev[1]:.2f} s, 2 threads "
+          f"{t_geev[2]:.2f} s; max |G_schur / G_dgeev - 1| = {np.max(np.abs(G_new / G_geev - 1)):.1e}")
     print(f"  max |G_new / G_baseline - 1| = {np.max(np.abs(G_new / G_old - 1)):.1e} (the baseline's "
           f"trapezoid error, see 6.)")
 
-    # 3. the floor: the eigendecomposition alone
+    # 3. the floor: dgeev alone, and the modal form alone by each route
     M, K, C = bank_arrays["M"][:256], bank_arrays["K"][:256], bank_arrays["C0"][:256]
     A, _ = state_matrix(M, C, K)
     AT = np.ascontiguousarray(np.swapaxes(A, 1, 2))
@@ -146,8 +158,24 @@ def main() -> None:
 
     eigs()
     t_eig = best_of(eigs) / AT.shape[0]
-    print(f"  floor: LAPACK dgeev of the {A.shape[-1]} x {A.shape[-1]} state matrix alone, {1e3 * t_eig:.2f} ms/sample "
-          f"-> {t_eig * N:.2f} s on 1 thread, {t_eig * N / 2:.2f} s on 2 ideally")
+    # the kernels' input: X = M^-1 [K, C, B_k...] (the orders present), rows of P1, P2
+    Bb = bank_arrays["B"][:256]
+    X = np.linalg.solve(M, np.concatenate([K, C, *(Bb[:, k] for k in range(3) if np.any(Bb[:, k]))], axis=2))
+    Rz, Rv = bank_arrays["Dz"][:256], bank_arrays["Dv0"][:256]
+
+    def modal(route):
+        for s in range(X.shape[0]):
+            kernels.modal_form(X[s], Rz[s], Rv[s], 1e10, kernels.LAPACK, route)
+
+    t_modal = {}
+    for route in (kernels.ROUTE_DGEEV, kernels.ROUTE_SCHUR):
+        modal(route)
+        t_modal[route] = best_of(lambda route=route: modal(route)) / X.shape[0]
+    t_schur = t_modal[kernels.ROUTE_SCHUR]
+    print(f"  floor: LAPACK dgeev of the {A.shape[-1]} x {A.shape[-1]} state matrix alone {1e3 * t_eig:.2f} ms/sample; "
+          f"the modal form (R V, V^-1 G) by dgeev + inverse {1e3 * t_modal[kernels.ROUTE_DGEEV]:.2f} ms, by the Schur "
+          f"route {1e3 * t_schur:.2f} ms/sample -> {t_schur * N:.2f} s on 1 thread, {t_schur * N / 2:.2f} s on 2 "
+          f"ideally")
 
     # 4. the cost map, 21 x 21 designs x S samples
     S_map = args.map_samples
@@ -170,8 +198,8 @@ def main() -> None:
     print(f"  baseline (PSDs, rank-4 updates): {t_map_old:.0f} s (extrapolated from one d5 column x {S_col} "
           f"samples, {t_col:.2f} s)")
     print(f"  new (OutputPowerFamily per d5):  {t_map_new:.1f} s measured ({t_map_old / t_map_new:.0f}x), "
-          f"{c_map_new:.1f} s of CPU (two free cores: {c_map_new / 2:.1f} s); the eigendecompositions "
-          f"alone {21 * S_map * t_eig:.1f} s of CPU")
+          f"{c_map_new:.1f} s of CPU (two free cores: {c_map_new / 2:.1f} s); the modal forms "
+          f"alone {21 * S_map * t_schur:.1f} s of CPU")
     print(f"  max |G_new / G_baseline - 1| on that column: "
           f"{np.max(np.abs(G_map[grid[:, 1] == d5s[0], :S_col] / G_chk - 1)):.1e}")
 

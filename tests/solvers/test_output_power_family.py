@@ -2,7 +2,9 @@
 
 Checked against weighted_output_power on the model at each scale (the plain path), against the
 quarter car's closed form, on the reference vehicle with the study's suspension-damper slope
-(rank 4) over and beyond the design box, and for its fallbacks and bad input.
+(rank 4) over and beyond the design box, and for its fallbacks and bad input; on both modal
+routes (the real Schur form, the default, and dgeev, its fallback, forced through the private
+``_MODAL_ROUTE``).
 """
 
 from __future__ import annotations
@@ -14,6 +16,17 @@ from robustmbs.errors import InputError
 from robustmbs.models import quarter_car_frf
 from robustmbs.solvers import OutputPowerFamily, delayed_inputs_mixing, weighted_output_power
 from robustmbs.solvers import _power as power_module
+from robustmbs.solvers import _power_kernels as kernels
+
+ROUTES = {"schur": kernels.ROUTE_SCHUR, "dgeev": kernels.ROUTE_DGEEV}
+
+
+@pytest.fixture(params=sorted(ROUTES))
+def route(request, monkeypatch):
+    """Each modal route in turn: the Schur form (default) and dgeev (the fallback, forced)."""
+    monkeypatch.setattr(power_module, "_MODAL_ROUTE", ROUTES[request.param])
+    return request.param
+
 
 QC = {"ms": 400.0, "mu": 40.0, "ks": 2.0e4, "cs": 1500.0, "kt": 2.0e5, "ct": 100.0}
 
@@ -50,7 +63,7 @@ def plain_at(model, dC, dDv, scales, f, w, L):
     return np.stack(out, axis=1)
 
 
-def test_quarter_car_family_matches_closed_form_and_plain_path():
+def test_quarter_car_family_matches_closed_form_and_plain_path(route):
     # Reference 1: quarter_car_frf at each cs (closed form), weighted: the family is exact
     # algebra, so rounding of a 4-state modal form (seen 2e-15): 1e-9. Reference 2: the plain
     # path at each cs (one eigendecomposition per scale; seen 4e-15): 1e-10.
@@ -124,7 +137,7 @@ def test_thin_factors_and_threads_give_the_same_numbers(vehicle_family_data):
     np.testing.assert_array_equal(c.power[4:], a.power)
 
 
-def test_guard_and_base_fallback_recompute_by_the_plain_path(vehicle_family_data, monkeypatch):
+def test_guard_and_base_fallback_recompute_by_the_plain_path(vehicle_family_data, monkeypatch, route):
     # With the error-bound threshold at 0 every (sample, scale) is recomputed by the plain
     # path, and with the eigenvector threshold at 1 every base is untrusted: both must give
     # the polynomial form's numbers to rounding (1e-10).
@@ -139,6 +152,27 @@ def test_guard_and_base_fallback_recompute_by_the_plain_path(vehicle_family_data
     base = OutputPowerFamily(*model, f, w, L, dC=C3, dDv=Dv3).power(scales)
     assert base.direct.all() and not base.rechecked.any()
     np.testing.assert_allclose(base.power, ref.power, rtol=1e-10)
+
+
+def test_family_schur_and_dgeev_routes_agree_on_the_vehicle(vehicle_family_data, monkeypatch):
+    # The family carries more rows through the QR iteration (outputs, the rank-4 factor Q^T:
+    # 6) and more columns (inputs of two orders and U: 12). Reference: the same family built
+    # on the dgeev route (forced), each scale's power compared, over the box and beyond
+    # (d3 = 0 and 1e5); both are rounding-level on one 68-state modal form each (seen
+    # 2.6e-13): 2e-12. Eight samples on two threads: the Schur route's numbers do not depend
+    # on them (bitwise).
+    model, C3, Dv3, f, w, L = vehicle_family_data
+    scales = np.array([0.0, 200.0, 2217.0, 4000.0, 1e5]) - 2217.0
+    schur = OutputPowerFamily(*model, f, w, L, dC=C3, dDv=Dv3, threads=2).power(scales)
+    model8, C38 = tuple(np.concatenate([x, x]) for x in model), np.concatenate([C3, C3])
+    twice = OutputPowerFamily(*model8, f, w, L, dC=C38, threads=2).power(scales)
+    np.testing.assert_array_equal(twice.power[:4], twice.power[4:])
+    np.testing.assert_array_equal(twice.power[:4], OutputPowerFamily(*model, f, w, L, dC=C3).power(scales).power)
+    monkeypatch.setattr(power_module, "_MODAL_ROUTE", kernels.ROUTE_DGEEV)
+    dgeev = OutputPowerFamily(*model, f, w, L, dC=C3, dDv=Dv3, threads=2).power(scales)
+    assert not (schur.direct.any() or dgeev.direct.any() or schur.rechecked.any() or dgeev.rechecked.any())
+    np.testing.assert_allclose(schur.power, dgeev.power, rtol=2e-12)
+    assert not np.array_equal(schur.power, dgeev.power)  # two computations, not one
 
 
 def test_bad_input():

@@ -47,10 +47,13 @@ __all__ = ["OutputPower", "OutputPowerFamily", "delayed_inputs_mixing", "weighte
 #: scale) is recomputed by the plain path: the bound times the unit round-off (1.1e-16)
 #: caps the relative error of the form's value at about 1e-10 (OutputPowerFamily, Notes).
 _MAX_POLY_BOUND = 1e6
-#: Samples per thread at least (the eigendecomposition dominates: ~1 ms per sample).
+#: Samples per thread at least (the modal form dominates: ~1 ms per sample).
 _MIN_THREAD_SAMPLES = 4
 #: Largest real part of an eigenvalue, relative to max(|lambda|, 1), still called stable.
 _STABILITY_TOL = 1e-9
+#: How the kernels get a sample's modal form: the real Schur route (dgeev where its QR
+#: iteration fails), or ``_k.ROUTE_DGEEV`` (the former route; tests compare the two).
+_MODAL_ROUTE = _k.ROUTE_SCHUR
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,8 +72,9 @@ class OutputPower:
         same, but no stationary response exists. For a family, checked at ``a = 0`` only.
     direct : ndarray of bool, shape (n_samples,)
         The sample's eigenvectors were too ill conditioned for the modal form (1-norm
-        condition number above 1e10) or LAPACK failed: it was solved directly, frequency
-        by frequency (slower, as accurate).
+        condition number above 1e10, those of the balanced state matrix: see
+        :func:`weighted_output_power`, Notes) or LAPACK failed: it was solved directly,
+        frequency by frequency (slower, as accurate).
     scales : ndarray, shape (n_scales,), optional
         The scales ``a`` of a family.
     rechecked : ndarray of bool, shape (n_samples, n_scales), optional
@@ -268,8 +272,7 @@ def weighted_output_power(
     Notes
     -----
     Per sample, with ``A = V diag(lambda) V^-1`` the first-order state matrix of
-    :func:`transfer_functions` (LAPACK ``dgeev``, right eigenvectors only, and ``V^-1`` from
-    one LU of the real eigenvector matrix), the input orders are absorbed into the residues
+    :func:`transfer_functions`, the input orders are absorbed into the residues
     by ``s/(s - lambda) = 1 + lambda/(s - lambda)`` (and likewise for ``s^2``), so that
 
     .. math:: H(s) = \\sum_k \\frac{c_k \\hat g_k^T}{s - \\lambda_k} + E_0 + s E_1 + s^2 E_2,
@@ -281,10 +284,18 @@ def weighted_output_power(
     contributes ``X (rho + sigma) + Z i (rho - sigma)`` (``rho``, ``sigma`` its two
     resolvents), so the sum over modes at every frequency is one real matrix product
     (BLAS). The mixing and ``|.|^2`` follow in the same compiled loop, frequencies
-    innermost. Samples whose eigenvector matrix has a 1-norm condition number above 1e10
-    are solved directly per frequency (``direct``). Cost on the reference vehicle (68
-    states, 4 inputs, 2 outputs): about the one eigendecomposition per sample
-    (benchmarks/bench_frequency.py).
+    innermost. V itself is never formed: only ``Cx V`` and ``V^-1 G_k`` are needed. With
+    ``D^-1 A D = U T U^T`` (LAPACK: ``dgebal``'s scaling D, powers of 2; ``dgehrd``;
+    ``dlahqr``, the QR iteration ``dgeev`` uses at this size) computed with only the rows
+    ``[Cx D; (D^-1 G)^T]`` carried through the orthogonal transformations, and ``T W = W
+    Lambda`` (``dtrevc``; W block upper triangular), the eigenvectors are ``V = D U W``, so
+    ``Cx V = (Cx D U) W`` and ``V^-1 G = W^-1 (U^T D^-1 G)`` by block back-substitution
+    (``dgeev`` and a dense inverse where the iteration does not converge). Samples whose
+    eigenvectors have a condition number above 1e10 are solved directly per frequency
+    (``direct``): the 1-norm condition number of W (columns of unit 2-norm), whose 2-norm
+    one is that of ``U W``, the eigenvectors of the balanced matrix, in which the modal form
+    is computed. Cost on the reference vehicle (68 states, 4 inputs, 2 outputs): about 1 ms per sample, a fifth
+    less than by ``dgeev`` and an inverse (benchmarks/bench_frequency.py).
 
     Examples
     --------
@@ -319,7 +330,7 @@ def weighted_output_power(
 
     def part(s0: int, s1: int) -> None:
         _k.plain_power(s0, s1, M, C, K, B, orders, Dz, Dv, P0, D, omega, w, Lre, Lim,
-                       _MAX_EIGVEC_CONDITION, _k.DGEEV, power, status, maxre, scale)
+                       _MAX_EIGVEC_CONDITION, _k.LAPACK, _MODAL_ROUTE, power, status, maxre, scale)
 
     _run_ranges(part, S, threads)
     direct = status != _k.MODAL_OK
@@ -500,8 +511,8 @@ class OutputPowerFamily:
 
         def part(s0: int, s1: int) -> None:
             _k.family_build(s0, s1, M, C, K, B, orders, Rz, Rv, Pc, Dpad, omega, sqrtw, Lre, Lim,
-                            _MAX_EIGVEC_CONDITION, _k.DGEEV, no, has_d, self._HmL, self._dHmL, self._poly,
-                            self._num, self._normW, status, maxre, scale)
+                            _MAX_EIGVEC_CONDITION, _k.LAPACK, _MODAL_ROUTE, no, has_d, self._HmL, self._dHmL,
+                            self._poly, self._num, self._normW, status, maxre, scale)
 
         _run_ranges(part, S, self.threads)
         self._has_d = has_d

@@ -5,11 +5,18 @@ imaginary parts in separate arrays, so that the innermost loops run over contigu
 frequencies and vectorise (SIMD); the few small matrices (outputs x inputs, r x r) are
 outer loops. Nothing here validates input: :mod:`._power` does, once, at the boundary.
 
-LAPACK's ``dgeev`` is called directly (scipy's ``cython_lapack`` export) through a small
-intrinsic that takes the routine's address as an argument: numba's own ``np.linalg.eig``
-refuses real matrices with complex eigenvalues, and a ctypes function pointer held as a
-global would make every kernel uncachable (numba warns, and the tests turn warnings into
-errors).
+The modal form of a sample comes from LAPACK called directly (scipy's ``cython_lapack``
+exports) through a small intrinsic that takes the routine's address as an argument:
+numba's own ``np.linalg.eig`` refuses real matrices with complex eigenvalues, and a ctypes
+function pointer held as a global would make every kernel uncachable (numba warns, and the
+tests turn warnings into errors); an address baked in as a constant would be stale in the
+next process. The addresses travel together in :data:`LAPACK`.
+
+Two routes give the same quantities (``R V`` and ``V^-1 G``, see :func:`_modal_schur`):
+the default, a real Schur form that carries only the rows ``[R; G^T]`` through the QR
+iteration (``dgebal`` scaling, ``dgehrd``, ``dormhr``, ``dlahqr``, ``dtrevc``, then a block
+back-substitution), and ``dgeev`` with a dense inverse, the fallback where ``dlahqr`` does
+not converge (and the route :data:`ROUTE_DGEEV` forces, for comparisons).
 """
 
 from __future__ import annotations
@@ -18,10 +25,18 @@ import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import get_cython_function_address, intrinsic
 
-#: Address of LAPACK's ``dgeev`` in scipy (LP64 ``int``), passed to the kernels.
-DGEEV = get_cython_function_address("scipy.linalg.cython_lapack", "dgeev")
+
+def _lapack(name: str) -> int:
+    return get_cython_function_address("scipy.linalg.cython_lapack", name)
+
+
+#: Address of LAPACK's ``dgeev`` in scipy (LP64 ``int``).
+DGEEV = _lapack("dgeev")
+#: Addresses the kernels take, in this order: dgeev, dgebal, dgehrd, dormhr, dlahqr, dtrevc.
+LAPACK = tuple(_lapack(name) for name in ("dgeev", "dgebal", "dgehrd", "dormhr", "dlahqr", "dtrevc"))
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
@@ -29,22 +44,53 @@ _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 MODAL_OK = 0
 MODAL_ILL_CONDITIONED = 1
 MODAL_FAILED = 2
+#: The Schur route did not converge (dlahqr's INFO > 0): the kernel goes on with dgeev.
+_SCHUR_FAILED = -1
+
+#: Modal routes: the Schur form (default; dgeev where dlahqr fails), or dgeev only.
+ROUTE_SCHUR = 0
+ROUTE_DGEEV = 1
 
 
 @intrinsic
-def _call_ptr14(typingctx, fn, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13):  # pragma: no cover
-    """``fn(a0, ..., a13)`` for a C function of 14 pointer arguments; ``fn`` and the ``a_i``
-    are addresses (integers)."""
-    sig = types.void(fn, a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13)
+def _call(typingctx, fn, args):  # pragma: no cover - compiled
+    """``fn(p_0, ..., p_k)`` for a C function of pointer arguments returning void: ``fn`` is
+    its address, ``args`` a tuple of arrays whose data pointers are passed.
 
-    def codegen(context, builder, signature, args):
+    Arrays, not their ``.ctypes.data``: numba frees an array after its last use in the
+    code, and an address taken before the call does not count as one; passed here, every
+    buffer is an argument of the call and alive through it (a buffer freed early and
+    reused by the next small allocation is how LAPACK once read a zeroed SIDE).
+    """
+    if not (isinstance(fn, types.Integer) and isinstance(args, types.BaseTuple)
+            and all(isinstance(a, types.Array) for a in args)):
+        return None
+    sig = types.void(fn, args)
+
+    def codegen(context, builder, signature, llargs):
+        tys = signature.args[1]
         i8p = ir.IntType(8).as_pointer()
-        fnty = ir.FunctionType(ir.VoidType(), [i8p] * 14)
-        f = builder.inttoptr(args[0], fnty.as_pointer())
-        builder.call(f, [builder.inttoptr(x, i8p) for x in args[1:]])
+        fnty = ir.FunctionType(ir.VoidType(), [i8p] * len(tys))
+        f = builder.inttoptr(llargs[0], fnty.as_pointer())
+        ptrs = []
+        for ty, val in zip(tys, cgutils.unpack_tuple(builder, llargs[1], len(tys)), strict=True):
+            ptrs.append(builder.bitcast(context.make_array(ty)(context, builder, val).data, i8p))
+        builder.call(f, ptrs)
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+@numba.njit(**_JIT)
+def _i32(v):  # pragma: no cover - compiled
+    """A LAPACK integer (or LOGICAL) argument."""
+    return np.array([v], np.int32)
+
+
+@numba.njit(**_JIT)
+def _char(code):  # pragma: no cover - compiled
+    """A LAPACK CHARACTER*1 argument, by its ASCII code."""
+    return np.array([code], np.uint8)
 
 
 @numba.njit(**_JIT)
@@ -60,29 +106,275 @@ def _dgeev(at, dgeev):  # pragma: no cover - compiled
     wi = np.empty(n)
     vt = np.empty((n, n))
     vl = np.empty(1)
-    ni = np.array([n], np.int32)
-    one = np.array([1], np.int32)
-    jn = np.array([78], np.uint8)  # "N"
-    jv = np.array([86], np.uint8)  # "V"
+    ni = _i32(n)
     lw = 8 * n  # >= 4 n, LAPACK's minimum with eigenvectors; 8 n lets dhseqr block
-    lwork = np.array([lw], np.int32)
     work = np.empty(lw)
-    info = np.zeros(1, np.int32)
-    _call_ptr14(dgeev, jn.ctypes.data, jv.ctypes.data, ni.ctypes.data, at.ctypes.data, ni.ctypes.data,
-                wr.ctypes.data, wi.ctypes.data, vl.ctypes.data, one.ctypes.data, vt.ctypes.data,
-                ni.ctypes.data, work.ctypes.data, lwork.ctypes.data, info.ctypes.data)
+    info = _i32(0)
+    _call(dgeev, (_char(78), _char(86), ni, at, ni, wr, wi, vl, _i32(1), vt, ni, work, _i32(lw), info))  # N, V
     return wr, wi, vt, info[0]
 
 
 @numba.njit(**_JIT)
-def sample_blocks(M, C, K, B, orders, Rz, Rv, P, D, omega, max_cond, dgeev, Yt):  # pragma: no cover
+def _state_t(X, n):  # pragma: no cover - compiled
+    """``A^T`` (C-ordered: LAPACK's column-major A) of ``A = [[0, I], [-X_K, -X_C]]``,
+    ``X = M^-1 [K, C, ...]``."""
+    at = np.zeros((2 * n, 2 * n))
+    for i in range(n):
+        at[n + i, i] = 1.0
+        for j in range(n):
+            at[j, n + i] = -X[i, j]
+            at[n + j, n + i] = -X[i, n + j]
+    return at
+
+
+@numba.njit(**_JIT)
+def _modal_dgeev(X, Rz, Rv, max_cond, dgeev):  # pragma: no cover - compiled
+    """``(status, wr, wi, RV, Y)`` of :func:`_modal_schur` by ``dgeev`` and a dense inverse."""
+    n = Rz.shape[1]
+    N = 2 * n
+    e1 = np.empty(0)
+    e2 = np.empty((0, 0))
+    wr, wi, vt, info = _dgeev(_state_t(X, n), dgeev)
+    if info != 0:
+        return MODAL_FAILED, e1, e1, e2, e2
+    # V^-1 through V^T (= vt, C-ordered); the 1-norm condition number ||V||_1 ||V^-1||_1
+    # flags defective or nearly defective eigenvalues, where the modal form would lose
+    # accuracy. V is LAPACK's real storage of the eigenvectors (a conjugate pair as its real
+    # and imaginary parts): a real similarity of the complex V by 2 x 2 blocks, whose
+    # condition number is the complex one's within a factor of 2.
+    try:
+        vit = np.linalg.inv(vt)  # (V^T)^-1 = (V^-1)^T
+    except Exception:  # singular V: no modal form
+        return MODAL_ILL_CONDITIONED, wr, wi, e2, e2
+    nv = 0.0
+    ni = 0.0
+    for k in range(N):
+        a = 0.0
+        b = 0.0
+        for i in range(N):
+            a += abs(vt[k, i])  # column k of V
+            b += abs(vit[k, i])  # column k of V^-1 (row k of its transpose)
+        nv = max(nv, a)
+        ni = max(ni, b)
+    if not (nv * ni <= max_cond):
+        return MODAL_ILL_CONDITIONED, wr, wi, e2, e2
+    # rows of V^-1 on the inputs' columns: only the velocity half of V^-1 meets G and U
+    right = np.ascontiguousarray(X[:, 2 * n :])  # (n, no nu + r): M^-1 B_k..., M^-1 P
+    vv = np.ascontiguousarray(vit[n:, :].T)  # (N, n): V^-1[:, n:]
+    Y = np.dot(vv, right)  # (N, no nu + r)
+    # rows R V = Rz V[:n] + Rv V[n:]
+    RV = np.dot(Rz, np.ascontiguousarray(vt[:, :n].T)) + np.dot(Rv, np.ascontiguousarray(vt[:, n:].T))
+    return MODAL_OK, wr, wi, RV, Y
+
+
+@numba.njit(**_JIT)
+def _modal_schur(X, Rz, Rv, max_cond, lapack):  # pragma: no cover - compiled
+    """``R V`` and ``V^-1 G`` of the state matrix from its real Schur form, never forming V.
+
+    ``X = M^-1 [K, C, B_k..., P]`` (n, 2 n + c), ``R = [Rz, Rv]`` (Lr, 2 n) and
+    ``G = [0; X[:, 2n:]]`` (2 n, c). Returns ``(status, wr, wi, RV, Y)``: the eigenvalues
+    ``wr + i wi`` (a conjugate pair as k, k + 1 with ``wi[k] > 0``), ``RV = R V`` (Lr, 2 n)
+    and ``Y = V^-1 G`` (2 n, c) in LAPACK's real storage of the eigenvectors (a pair as the
+    real and imaginary parts of the one with ``wi > 0``), the quantities of ``dgeev``'s
+    route up to the scaling of each eigenvector, which the residues ``(R v_k)(V^-1 G)_k``
+    do not see. ``status``: MODAL_OK, MODAL_ILL_CONDITIONED, or _SCHUR_FAILED where
+    ``dlahqr`` does not converge (use :func:`_modal_dgeev`).
+
+    Notes
+    -----
+    ``dgebal`` (scaling only) gives ``A_b = D^-1 A D`` with D a diagonal of powers of 2, so
+    ``R (sI - A)^-1 G = (R D) (sI - A_b)^-1 (D^-1 G)`` exactly; then ``dgehrd``
+    ``A_b = Q H Q^T``, ``dormhr`` the m = Lr + c rows ``Z = [R D; (D^-1 G)^T] Q``, and
+    ``dlahqr`` ``H = Zs T Zs^T`` with ``Z <- Z Zs`` on those m rows only, so that with
+    ``U = Q Zs`` (orthogonal), ``Z = [R D U; (U^T D^-1 G)^T]``. ``dtrevc`` gives the
+    eigenvectors W of T (``T W = W Lambda``), block upper triangular (2 x 2 diagonal blocks
+    at pairs); with ``V_b = U W`` the eigenvectors of ``A_b``, ``R D V_b = (R D U) W`` and
+    ``V_b^-1 D^-1 G = W^-1 (U^T D^-1 G)`` by block back-substitution. The cost is about
+    that of ``dgeev``'s QR iteration on m rows instead of 2 n, and no dense inverse.
+
+    Condition number: the modal form is computed in the balanced basis, so the one that
+    bounds its error is that of ``V_b``; ``cond_2(V_b) = cond_2(W)`` (U orthogonal), with
+    W's columns scaled to unit 2-norm as ``dgeev`` scales V's. The check uses the 1-norm
+    ``||W||_1 ||W^-1||_1`` (within a factor 2 n of ``cond_2``), against the threshold
+    ``dgeev``'s route applies to ``||V||_1 ||V^-1||_1``; ``V = D V_b`` there, whose
+    condition number can differ from ``V_b``'s by up to ``max(D) / min(D)``.
+
+    ``dlahqr``'s documentation asks for ``IHIZ >= IHI``: here ``IHIZ = m`` (the rows carried),
+    which its reference implementation (the one scipy's OpenBLAS ships) allows, as it
+    touches Z only in rows ``ILOZ..IHIZ``, columns ``ILO..IHI``. Z is allocated N x N
+    (``LDZ = N``, as documented) so that an implementation that ignored IHIZ would do more
+    work, not write outside the buffer; one that refused it (INFO < 0) sends the sample to
+    ``dgeev``. The tests compare this route with ``dgeev``'s and with a direct solve.
+    """
+    dgebal = lapack[1]
+    dgehrd = lapack[2]
+    dormhr = lapack[3]
+    dlahqr = lapack[4]
+    dtrevc = lapack[5]
+    n = Rz.shape[1]
+    N = 2 * n
+    nr = Rz.shape[0]
+    c = X.shape[1] - 2 * n
+    m = nr + c
+    e1 = np.empty(0)
+    e2 = np.empty((0, 0))
+    at = _state_t(X, n)  # Fortran A
+    # Z as Fortran (m, N) with LDZ = N (rows m..N-1 unused, zero), i.e. C-ordered
+    # zt[j, i] = Z[i, j]: LDZ >= N as dlahqr documents, so that even an implementation that
+    # updated every row would stay inside the buffer (see Notes)
+    zt = np.zeros((N, N))
+    for j in range(n):
+        for i in range(nr):
+            zt[j, i] = Rz[i, j]
+            zt[n + j, i] = Rv[i, j]
+        for q in range(c):
+            zt[n + j, nr + q] = X[j, 2 * n + q]
+    nN = _i32(N)
+    one = _i32(1)
+    nm = _i32(m)
+    info = _i32(0)
+    # balancing by scaling only: it is what restores dgeev's accuracy here (the state
+    # matrix's blocks differ by ~ |lambda|^2); permutations would only isolate eigenvalues
+    # the QR iteration finds anyway, at the cost of ILO/IHI bookkeeping
+    d = np.empty(N)
+    _call(dgebal, (_char(83), nN, at, nN, _i32(0), _i32(0), d, info))  # "S"
+    if info[0] != 0:
+        return _SCHUR_FAILED, e1, e1, e2, e2
+    for j in range(N):
+        for i in range(nr):
+            zt[j, i] *= d[j]  # R D: the columns of R
+        for i in range(nr, m):
+            zt[j, i] /= d[j]  # D^-1 G: the rows of G (powers of 2: exact)
+    # dgehrd and dormhr block with NB <= NBMAX = 64 and a T of TSIZE = 65 * 64 = 4160
+    # (LAPACK 3.x): their optimal LWORK is at most 64 max(N, m) + 4160 (dormhr with side
+    # "R" needs M * NB + TSIZE); with less they would only block less
+    lw = 64 * max(N, m) + 4160
+    lwork = _i32(lw)
+    work = np.empty(lw)
+    tau = np.empty(N)
+    _call(dgehrd, (nN, one, nN, at, nN, tau, work, lwork, info))
+    if info[0] != 0:
+        return _SCHUR_FAILED, e1, e1, e2, e2
+    _call(dormhr, (_char(82), _char(78), nm, nN, one, nN, at, nN, tau, zt, nN, work, lwork, info))  # R, N
+    if info[0] != 0:
+        return _SCHUR_FAILED, e1, e1, e2, e2
+    for j in range(N):  # the reflectors are used: H is upper Hessenberg
+        for i in range(j + 2, N):
+            at[j, i] = 0.0
+    wr = np.empty(N)
+    wi = np.empty(N)
+    _call(dlahqr, (one, one, nN, one, nN, at, nN, wr, wi, one, nm, zt, nN, info))  # WANTT, WANTZ
+    if info[0] != 0:  # > 0: no convergence; < 0: an argument refused
+        return _SCHUR_FAILED, e1, e1, e2, e2
+    # eigenvectors of T (SIDE "R", HOWMNY "A": SELECT and VL not referenced): wt[k] is
+    # column k of W (Fortran W); dtrevc needs 3 N of work
+    wt = np.empty((N, N))
+    _call(dtrevc, (_char(82), _char(65), _i32(0), nN, at, nN, np.empty(1), one, wt, nN, nN, _i32(0), work, info))
+    if info[0] != 0:
+        return _SCHUR_FAILED, e1, e1, e2, e2
+    # block starts (a pair is one 2 x 2 block) and dgeev's scaling: unit 2-norm per
+    # eigenvector (a pair: its real and imaginary parts together)
+    start = np.empty(N, np.int64)
+    nb = 0
+    k = 0
+    while k < N:
+        start[nb] = k
+        nb += 1
+        s = 2 if (wi[k] > 0.0 and k + 1 < N) else 1
+        acc = 0.0
+        for kk in range(k, k + s):
+            for j in range(N):
+                acc += wt[kk, j] * wt[kk, j]
+        inv = 1.0 / np.sqrt(acc)
+        for kk in range(k, k + s):
+            for j in range(N):
+                wt[kk, j] *= inv
+        k += s
+    # W^-1 by block back-substitution, all its columns at once: row block p of W^-1 is
+    # zero left of column p (W^-1 is block upper triangular too), so N^3 / 6 flops
+    wi_ = np.zeros((N, N))  # W^-1, C-ordered (row j, column c)
+    for j in range(N):
+        wi_[j, j] = 1.0
+    for b in range(nb - 1, -1, -1):
+        p = start[b]
+        s = (start[b + 1] if b + 1 < nb else N) - p
+        if s == 1:
+            piv = wt[p, p]
+            for col in range(p, N):
+                wi_[p, col] /= piv
+        else:
+            a11 = wt[p, p]  # W[p, p]
+            a12 = wt[p + 1, p]  # W[p, p + 1]
+            a21 = wt[p, p + 1]
+            a22 = wt[p + 1, p + 1]
+            det = a11 * a22 - a12 * a21
+            for col in range(p, N):
+                x1 = wi_[p, col]
+                x2 = wi_[p + 1, col]
+                wi_[p, col] = (a22 * x1 - a12 * x2) / det
+                wi_[p + 1, col] = (a11 * x2 - a21 * x1) / det
+        for t in range(p, p + s):
+            for row in range(p):
+                wrt = wt[t, row]  # W[row, t]
+                if wrt != 0.0:
+                    for col in range(p, N):
+                        wi_[row, col] -= wrt * wi_[t, col]
+    nv = 0.0
+    for k in range(N):
+        a = 0.0
+        for j in range(N):
+            a += abs(wt[k, j])
+        nv = max(nv, a)
+    colsum = np.zeros(N)
+    for j in range(N):
+        for col in range(N):
+            colsum[col] += abs(wi_[j, col])
+    ni = 0.0
+    for col in range(N):
+        ni = max(ni, colsum[col])
+    # a zero pivot leaves inf or NaN in W^-1 (and max() would drop a NaN): not trusted
+    if not (np.isfinite(colsum.sum()) and nv * ni <= max_cond):
+        return MODAL_ILL_CONDITIONED, wr, wi, e2, e2
+    RV = np.ascontiguousarray(np.dot(wt, np.ascontiguousarray(zt[:, :nr])).T)  # (R D U) W
+    Y = np.dot(wi_, np.ascontiguousarray(zt[:, nr:m]))  # W^-1 (U^T D^-1 G)
+    return MODAL_OK, wr, wi, RV, Y
+
+
+@numba.njit(**_JIT)
+def modal_form(X, Rz, Rv, max_cond, lapack, route):  # pragma: no cover - compiled
+    """``(status, used, wr, wi, RV, Y)``: the modal form of :func:`_modal_schur` by ``route``
+    (ROUTE_SCHUR, which falls back to ``dgeev`` where dlahqr does not converge, or
+    ROUTE_DGEEV), ``used`` the route that gave it; status MODAL_FAILED where the matrices
+    are not finite or dgeev fails too.
+
+    The Schur route carries m = (output rows + input columns) rows through the QR iteration
+    instead of the N of a full Schur basis: it is taken only where m < N, where it saves
+    work and where Z's N x N buffer holds the rows within dlahqr's documented ``LDZ >= N``
+    and ``IHIZ <= N``; a smaller model (m >= N) takes dgeev."""
+    for v in X.flat:
+        if not np.isfinite(v):  # LAPACK would only report an "illegal value" (and print)
+            e1 = np.empty(0)
+            e2 = np.empty((0, 0))
+            return MODAL_FAILED, route, e1, e1, e2, e2
+    N = 2 * Rz.shape[1]
+    if route == ROUTE_SCHUR and Rz.shape[0] + X.shape[1] - N < N:
+        status, wr, wi, RV, Y = _modal_schur(X, Rz, Rv, max_cond, lapack)
+        if status != _SCHUR_FAILED:
+            return status, ROUTE_SCHUR, wr, wi, RV, Y
+    status, wr, wi, RV, Y = _modal_dgeev(X, Rz, Rv, max_cond, lapack[0])
+    return status, ROUTE_DGEEV, wr, wi, RV, Y
+
+
+@numba.njit(**_JIT)
+def sample_blocks(M, C, K, B, orders, Rz, Rv, P, D, omega, max_cond, lapack, route, Yt):  # pragma: no cover
     """The small transfer matrices of one sample at every frequency, from its modal form.
 
     With the first-order form ``x' = A x + G(s) u``, ``G(s) = sum_k s^k [0; M^-1 B_k]`` and
     rows ``R = [Rz, Rv]`` acting on ``x = (z, z')``, and extra columns ``U = [0; -M^-1 P]``,
     fills ``Yt`` (Lr * Rc, 2 n_f) with ``R (sI - A)^-1 [G(s), U] + [D(s), 0]`` at
     ``s = i omega_j``: row ``i * Rc + j`` holds entry (i, j), real parts in the first n_f
-    columns, imaginary parts in the last n_f.
+    columns, imaginary parts in the last n_f. ``lapack`` is :data:`LAPACK`, ``route`` the
+    modal route (:func:`modal_form`).
 
     Returns ``(status, max Re(lambda), max |lambda|)``; ``status`` is MODAL_OK, or
     MODAL_ILL_CONDITIONED / MODAL_FAILED (``Yt`` is then not filled: solve directly).
@@ -106,48 +398,16 @@ def sample_blocks(M, C, K, B, orders, Rz, Rv, P, D, omega, max_cond, dgeev, Yt):
         X = np.linalg.solve(M, rhs)
     except Exception:  # numba raises LinAlgError for a singular M
         return MODAL_FAILED, np.nan, np.nan
-    # state matrix, transposed (LAPACK's column-major order)
-    at = np.zeros((N, N))
-    for i in range(n):
-        at[n + i, i] = 1.0
-        for j in range(n):
-            at[j, n + i] = -X[i, j]
-            at[n + j, n + i] = -X[i, n + j]
-    wr, wi, vt, info = _dgeev(at, dgeev)
-    if info != 0:
+    status, _, wr, wi, RV, Y = modal_form(X, Rz, Rv, max_cond, lapack, route)
+    if status == MODAL_FAILED:
         return MODAL_FAILED, np.nan, np.nan
     maxre = -np.inf
     scale = 0.0
     for k in range(N):
         maxre = max(maxre, wr[k])
         scale = max(scale, np.hypot(wr[k], wi[k]))
-    # V^-1 through V^T (= vt, C-ordered); the 1-norm condition number ||V||_1 ||V^-1||_1
-    # flags defective or nearly defective eigenvalues, where the modal form would lose
-    # accuracy. V is LAPACK's real storage of the eigenvectors (a conjugate pair as its real
-    # and imaginary parts): a real similarity of the complex V by 2 x 2 blocks, whose
-    # condition number is the complex one's within a factor of 2.
-    try:
-        vit = np.linalg.inv(vt)  # (V^T)^-1 = (V^-1)^T
-    except Exception:  # singular V: no modal form
-        return MODAL_ILL_CONDITIONED, maxre, scale
-    nv = 0.0
-    ni = 0.0
-    for k in range(N):
-        a = 0.0
-        b = 0.0
-        for i in range(N):
-            a += abs(vt[k, i])  # column k of V
-            b += abs(vit[k, i])  # column k of V^-1 (row k of its transpose)
-        nv = max(nv, a)
-        ni = max(ni, b)
-    if not (nv * ni <= max_cond):
-        return MODAL_ILL_CONDITIONED, maxre, scale
-    # rows of V^-1 on the inputs' columns: only the velocity half of V^-1 meets G and U
-    right = np.ascontiguousarray(X[:, 2 * n :])  # (n, no nu + r): M^-1 B_k..., M^-1 P
-    vv = np.ascontiguousarray(vit[n:, :].T)  # (N, n): V^-1[:, n:]
-    Y = np.dot(vv, right)  # (N, no nu + r)
-    # rows R V = Rz V[:n] + Rv V[n:]
-    RV = np.dot(Rz, np.ascontiguousarray(vt[:, :n].T)) + np.dot(Rv, np.ascontiguousarray(vt[:, n:].T))
+    if status != MODAL_OK:
+        return status, maxre, scale
     # residues (pair trick): a pair (lambda, conj lambda) with residue X + iZ contributes
     # X (rho + sigma) + Z i (rho - sigma), rho = 1/(s - lambda), sigma = 1/(s - conj lambda),
     # so the frequency sum is one real matrix product
@@ -233,8 +493,8 @@ def sample_blocks(M, C, K, B, orders, Rz, Rv, P, D, omega, max_cond, dgeev, Yt):
 
 
 @numba.njit(**_JIT)
-def plain_power(s0, s1, M, C, K, B, orders, Rz, Rv, P, D, omega, weights, Lre, Lim, max_cond, dgeev,
-                power, status, maxre, scale):  # pragma: no cover - compiled
+def plain_power(s0, s1, M, C, K, B, orders, Rz, Rv, P, D, omega, weights, Lre, Lim, max_cond, lapack,
+                route, power, status, maxre, scale):  # pragma: no cover - compiled
     """``power[s, o] = sum_f w_f sum_t |(H(f) L(f))[o, t]|^2`` for samples ``s0 <= s < s1``.
 
     ``Lre``, ``Lim`` (n_u, n_t, n_f): the mixing; ``Rz``, ``Rv`` (S, n_out, n) the output rows.
@@ -248,7 +508,7 @@ def plain_power(s0, s1, M, C, K, B, orders, Rz, Rv, P, D, omega, weights, Lre, L
     hi = np.empty(nf)
     for s in range(s0, s1):
         st, mr, sc = sample_blocks(M[s], C[s], K[s], B[s], orders, Rz[s], Rv[s], P[s], D[s], omega,
-                                   max_cond, dgeev, Yt)
+                                   max_cond, lapack, route, Yt)
         status[s] = st
         maxre[s] = mr
         scale[s] = sc
@@ -290,8 +550,8 @@ def _mix(out_r, out_i, Yt, row0, Rc, nu, Lre, Lim, t, nf):  # pragma: no cover -
 
 
 @numba.njit(**_JIT)
-def family_build(s0, s1, M, C, K, B, orders, Rz, Rv, P, D, omega, sqrtw, Lre, Lim, max_cond, dgeev,
-                 n_out, has_d, HmL, dHmL, poly, num, normW, status, maxre, scale):  # pragma: no cover
+def family_build(s0, s1, M, C, K, B, orders, Rz, Rv, P, D, omega, sqrtw, Lre, Lim, max_cond, lapack,
+                 route, n_out, has_d, HmL, dHmL, poly, num, normW, status, maxre, scale):  # pragma: no cover
     """The per-frequency data of a family ``C + a P Q^T``, ``Dv + a dDv`` for samples s0..s1-1.
 
     Rows of ``Rz, Rv``: the outputs [Dz, Dv] (n_out), then [0, dDv] (n_out, if ``has_d``),
@@ -328,7 +588,7 @@ def family_build(s0, s1, M, C, K, B, orders, Rz, Rv, P, D, omega, sqrtw, Lre, Li
     acc = np.empty(nf)
     for s in range(s0, s1):
         st, mr, sc = sample_blocks(M[s], C[s], K[s], B[s], orders, Rz[s], Rv[s], P[s], D[s], omega,
-                                   max_cond, dgeev, Yt)
+                                   max_cond, lapack, route, Yt)
         status[s] = st
         maxre[s] = mr
         scale[s] = sc
