@@ -121,7 +121,7 @@ def study(
     scheduler: Scheduler = None,
     resume: Annotated[bool, typer.Option("--resume", help="Reuse the samples stored in OUT/samples.")] = False,
     full: Annotated[bool, typer.Option("--full", help="The paper-scale budget: 21 x 21 x 500 map, 2000 samples "
-                                       "at Table 1 (about 1.5 minutes on 2 cores).")] = False,
+                                       "at Table 1 (about 70 s on 2 cores).")] = False,
     report: Annotated[bool, typer.Option(help="Draw the figures and write report.html.")] = True,
 ) -> None:
     """Run the whole robust-design study and write OUT (summary.json, study.nc, table1, figures, report)."""
