@@ -143,6 +143,51 @@ def test_samples_sharing_a_road_share_the_massless_bodies_motion(vehicle_batch):
     assert np.abs(acc[0] - acc[2]).max() > 1e-3
 
 
+def test_groups_split_for_threads_and_compare_bits():
+    # _groups: equal bits group (NaN included: the same inputs give the same motion), a group
+    # larger than max_size is cut so that a batch on one road still uses every thread, and
+    # _split balances the samples over the threads without cutting a group.
+    KN = (None,) * 4 + tuple(np.zeros((6, 2, 3)) for _ in range(4))
+    f = np.zeros((6, 5, 1))
+    f[:, 2, 0] = np.nan
+    f[5, 3, 0] = 1.0  # sample 5 on its own road
+    order, gstart = _kernel._groups(KN, f, f.copy(), f.copy())
+    assert gstart.tolist() == [0, 5, 6] and order.tolist() == [0, 1, 2, 3, 4, 5]
+    order, gstart = _kernel._groups(KN, f, f.copy(), f.copy(), max_size=3)
+    assert gstart.tolist() == [0, 3, 5, 6]
+    assert _kernel._split(gstart, 2).tolist() == [0, 1, 3]
+    assert _kernel._split(gstart, 1).tolist() == [0, 3]
+
+
+def test_a_group_stops_where_its_motion_fails(vehicle_batch, monkeypatch):
+    # End to end: a non-finite drive value at a mid-step point (made in the drive arrays,
+    # which Signal itself refuses) fails the followers' Newton there, and every sample of
+    # that group stops there (the kernel's STATUS_KINEMATICS, a failed sample to simulate)
+    # at t = (n + 1/2) h, the message naming the massless bodies; the sample on another road
+    # runs on, equal to its run alone.
+    veh, asm, _p, inputs = vehicle_batch
+    p = asm.parameters(3)
+    rows = [0, 0, 1]
+    batch_in = {k: mb.Signal(s.values[rows], dt=DT) for k, s in inputs.items()}
+    drive = _kernel._drive_arrays
+
+    def broken(bm, tt):
+        f, df, ddf = drive(bm, tt)
+        if bm.n_samples == 3:
+            f[:2, 41] = np.nan  # the mid-step point of step 20, samples 0 and 1
+        return f, df, ddf
+
+    monkeypatch.setattr(_kernel, "_drive_arrays", broken)
+    kw = dict(t_end=0.1, dt=DT, initial="equilibrium", points=veh.observation_points)
+    res = mb.simulate(veh.model, method="rk4-numba", params=p, inputs=batch_in, **kw)
+    assert res.status.tolist() == [1, 1, 0]
+    for s in (0, 1):
+        assert "massless bodies did not converge at t = 0.0400391 s" in res.message[s]
+    one = mb.simulate(veh.model, method="rk4-numba", params=asm.parameters(1),
+                      inputs={k: mb.Signal(s.values[1], dt=DT) for k, s in inputs.items()}, **kw)
+    np.testing.assert_array_equal(res.data["r"][2], one.data["r"][0])
+
+
 def test_kinematics_table_reports_the_first_failing_point(vehicle_batch):
     # The motion table of a chunk stops at the first point where the followers' Newton
     # fails (a non-finite drive value here, which Signal itself refuses, so the drive

@@ -4,9 +4,12 @@ Checked against closed forms (an oscillator under white noise, the quarter car),
 PSD path (transfer_functions and psd_frequency_domain on the same nodes, to rounding), and for
 its fallbacks (ill-conditioned eigenvectors, unstable models) and bad input. The modal form
 has two routes, the real Schur form (the default) and dgeev (its fallback where the QR
-iteration fails, forced here through the private ``_MODAL_ROUTE``): the closed-form tests run
-on both, and the vehicle at the corners of the design box compares them with each other and
-with the direct solve.
+iteration fails, forced here through the private ``_MODAL_ROUTE``), taken where the rows it
+carries through the QR iteration (outputs + input columns, m) are fewer than the states N.
+The closed-form tests run with both settings: the quarter car with one output (m = 3 < N = 4),
+the random models and the vehicle take the Schur route by default; the one-degree-of-freedom
+oscillators and the two-output quarter car (m >= N) take dgeev either way. The vehicle at the
+corners of the design box compares the routes with each other and with the direct solve.
 """
 
 from __future__ import annotations
@@ -294,6 +297,14 @@ def test_modal_form_takes_the_schur_route_and_flags_defective_modes(vehicle_bank
         assert Rz.shape[0] + X.shape[1] - 2 >= 2  # m >= N
         for rt in (kernels.ROUTE_SCHUR, kernels.ROUTE_DGEEV):
             assert kernels.modal_form(X, Rz, Rv, 1e10, kernels.LAPACK, rt)[:2] == (expected, kernels.ROUTE_DGEEV)
+    # the Schur route's own flag: two uncoupled critically damped oscillators (a defective
+    # double eigenvalue -1 twice; 4 states, 1 output row + 1 input column carried)
+    M2, C2, K2 = np.eye(2), 2.0 * np.eye(2), np.eye(2)
+    B0 = np.ones((1, 2, 1))  # the displacement order only
+    X2, Rz2, Rv2 = modal_inputs(M2, C2, K2, B0, np.array([[1.0, 1.0]]), np.zeros((1, 2)))
+    assert Rz2.shape[0] + X2.shape[1] - 4 < 4
+    assert kernels.modal_form(X2, Rz2, Rv2, 1e10, kernels.LAPACK, kernels.ROUTE_SCHUR)[:2] == (
+        kernels.MODAL_ILL_CONDITIONED, kernels.ROUTE_SCHUR)
     # non-finite matrices never reach LAPACK (which would only print "illegal value")
     X[0, 0] = np.inf
     assert kernels.modal_form(X, Rz, Rv, 1e10, kernels.LAPACK, kernels.ROUTE_SCHUR)[0] == kernels.MODAL_FAILED
@@ -322,10 +333,11 @@ def test_badly_scaled_coordinates_give_the_same_power(qc_lin, route):
     # The transfer functions do not depend on the units of the coordinates: z = S zeta with
     # S = diag(1e-4, ..., 1e4) gives M' = S M S (C, K alike), B' = S B, Dz' = Dz S,
     # Dv' = Dv S and the same power. The state matrix's entries then spread over 1e16: the
-    # Schur route balances it (dgebal's scaling, exact powers of 2) and its inverse
-    # transforms go on R's columns and G's rows; with balancing switched off this test saw
-    # 2e-7, with it the scaled model agrees with the SI one to rounding: 1e-10.
-    M, C, K, B, Dz, Dv, D = lin_arrays(qc_lin, ["s", "u"])
+    # Schur route (taken here: one output, m = 3 < N = 4) balances it (dgebal's scaling, exact
+    # powers of 2) and its inverse transforms go on R's columns and G's rows; with balancing
+    # switched off this test saw 1.3e-8, with it the scaled model agrees with the SI one to
+    # rounding: 1e-10.
+    M, C, K, B, Dz, Dv, D = lin_arrays(qc_lin, ["u"])
     Sd = np.diag(np.geomspace(1e-4, 1e4, M.shape[1]))
     f, wq = gl_log_rule(0.3, 40.0, 30)
     w = wq * 1e-4 / f**2

@@ -37,7 +37,8 @@ Structure exploited (what makes it fast)
   with ``_nrt=False`` (``_JIT_LOOP``). With numba's reference counting every array argument,
   tuple element or view bound to a variable costs an atomic increment and decrement; a
   profile (perf) put those at a third of the kernel's time. The arrays are owned by the
-  allocating callers (:func:`_sample_chunk`, :func:`_kin_wk`) for the whole call.
+  allocating callers (:func:`_sample_chunk`, :func:`_kin_wk`, :func:`_batch_chunk`) for the
+  whole call.
 * ``fastmath`` is limited to fused multiply-adds and the sign of zero, which keep NaN and
   infinity tests (the divergence check) valid; the oracle comparisons are unchanged.
 * A sample's result does not depend on its batch: each sample iterates its own position
@@ -1054,7 +1055,7 @@ def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, 
 
     Group g holds the samples ``order[gstart[g]:gstart[g + 1]]``, which share their drive
     and their massless bodies' rows (:func:`integrate_rk4` groups them): the bodies' motion
-    over the chunk is computed once per group (:func:`_kin_table`, a third of a sample's
+    over the chunk is computed once per group (:func:`_kin_table`, about 16 % of a sample's
     cost on the reference vehicle) and read by each of its samples.
 
     Parallelism is by Python threads over disjoint group ranges (the function releases
@@ -1237,8 +1238,8 @@ def _dense_c(nd, wk, Cd):
 @numba.njit(**_JIT_LOOP)
 def _fd_batch(s0, s1, job, nd, nb, IN, CN, KN, FE, st0, N, drv, num, pts, out, Cd, res,
               status, work):
-    """The finite differences of samples ``s0 <= s < s1`` (threads over sample ranges,
-    like :func:`_batch_chunk`, each with its own ``work``: ``_kernel_linear._work``).
+    """The finite differences of samples ``s0 <= s < s1`` (threads over sample ranges, as
+    :func:`_batch_chunk` over group ranges, each with its own ``work``: ``_kernel_linear._work``).
 
     ``job`` is ``FD_LINEAR``: the central differences of ``_analysis.linearize`` about
     ``st0 = (r0, p0, v0, w0)``, into ``out = (Kh, Ch, Bh, Dz, Dv, Du)``: Kh, Ch (S, n_f,
@@ -1578,17 +1579,19 @@ def kinematics_numba(bm, t: np.ndarray):
     return tuple(np.moveaxis(o, 0, 1) for o in out)
 
 
-def _groups(KN, f, df, ddf):
+def _groups(KN, f, df, ddf, max_size: int | None = None):
     """Samples that share their massless bodies' motion over a chunk: equal rows ``KN``
     (the per-sample tables) and equal drive ``f, df, ddf`` (S, n_points, n_drivers),
-    bit for bit (a digest finds the candidates, an exact comparison decides).
+    bit for bit (a digest finds the candidates, a comparison of the bits decides).
 
     Returns ``order`` (S,), the samples group by group, and ``gstart`` (n_groups + 1,): group
     g is ``order[gstart[g]:gstart[g + 1]]``, its first sample the one whose tables are used.
     In a study, the designs of one sample share its road: one motion serves them all.
+    ``max_size`` cuts larger groups into pieces, so that a batch on one road still spreads
+    over the threads (each piece computes the motion again: ~16 % of its samples' cost).
     """
     S = f.shape[0]
-    per_sample = (*KN[4:8], f, df, ddf)
+    per_sample = tuple(x.view(np.int64) for x in (*KN[4:8], f, df, ddf))  # bits, NaN-safe
     groups: dict[bytes, list[list[int]]] = {}
     for s in range(S):
         h = hashlib.blake2b(digest_size=16)
@@ -1600,7 +1603,8 @@ def _groups(KN, f, df, ddf):
                 break
         else:
             groups[h.digest()].append([s])
-    lists = [m for ms in groups.values() for m in ms]
+    size = S if max_size is None else max(1, int(max_size))
+    lists = [m[i:i + size] for ms in groups.values() for m in ms for i in range(0, len(m), size)]
     lists.sort(key=lambda m: m[0])
     order = _i64([s for m in lists for s in m])
     gstart = _i64(np.cumsum([0] + [len(m) for m in lists]))
@@ -1642,7 +1646,8 @@ def integrate_rk4(bm, st, acc0, *, t0: float, dt: float, n_steps: int, save_ever
         The output channels of :class:`SimulationResult`, row 0 already recorded; rows
         ``1 ...`` are written here.
     threads : int, optional
-        Threads over disjoint sample ranges (default: numba's thread count, the cores).
+        Threads over disjoint ranges of sample groups (``_groups``; default: numba's thread
+        count, the cores).
 
     Returns
     -------
@@ -1682,7 +1687,7 @@ def integrate_rk4(bm, st, acc0, *, t0: float, dt: float, n_steps: int, save_ever
         nc = min(chunk, n_steps - step)
         tt = t0 + dt * (step + 0.5 * np.arange(2 * nc + 1))
         f, df, ddf = _drive_arrays(bm, tt)
-        order, gstart = _groups(KN, f, df, ddf)
+        order, gstart = _groups(KN, f, df, ddf, max_size=-(-S // n_threads))
         bounds = _split(gstart, n_threads)
         args = (order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, acc, step, nc, float(dt),
                 f, df, ddf, int(save_every), saved_a, pt_b, pt_s, *o, pos, vel, pacc, lam,

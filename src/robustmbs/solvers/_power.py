@@ -72,9 +72,10 @@ class OutputPower:
         same, but no stationary response exists. For a family, checked at ``a = 0`` only.
     direct : ndarray of bool, shape (n_samples,)
         The sample's eigenvectors were too ill conditioned for the modal form (1-norm
-        condition number above 1e10, those of the balanced state matrix: see
-        :func:`weighted_output_power`, Notes) or LAPACK failed: it was solved directly,
-        frequency by frequency (slower, as accurate).
+        condition number above 1e10: those of the balanced state matrix on the Schur route,
+        of the state matrix itself on the dgeev route, see :func:`weighted_output_power`,
+        Notes) or LAPACK failed: it was solved directly, frequency by frequency (slower, as
+        accurate).
     scales : ndarray, shape (n_scales,), optional
         The scales ``a`` of a family.
     rechecked : ndarray of bool, shape (n_samples, n_scales), optional
@@ -286,16 +287,20 @@ def weighted_output_power(
     (BLAS). The mixing and ``|.|^2`` follow in the same compiled loop, frequencies
     innermost. V itself is never formed: only ``Cx V`` and ``V^-1 G_k`` are needed. With
     ``D^-1 A D = U T U^T`` (LAPACK: ``dgebal``'s scaling D, powers of 2; ``dgehrd``;
-    ``dlahqr``, the QR iteration ``dgeev`` uses at this size) computed with only the rows
-    ``[Cx D; (D^-1 G)^T]`` carried through the orthogonal transformations, and ``T W = W
-    Lambda`` (``dtrevc``; W block upper triangular), the eigenvectors are ``V = D U W``, so
-    ``Cx V = (Cx D U) W`` and ``V^-1 G = W^-1 (U^T D^-1 G)`` by block back-substitution
-    (``dgeev`` and a dense inverse where the iteration does not converge). Samples whose
-    eigenvectors have a condition number above 1e10 are solved directly per frequency
-    (``direct``): the 1-norm condition number of W (columns of unit 2-norm), whose 2-norm
-    one is that of ``U W``, the eigenvectors of the balanced matrix, in which the modal form
-    is computed. Cost on the reference vehicle (68 states, 4 inputs, 2 outputs): about 1 ms per sample, a fifth
-    less than by ``dgeev`` and an inverse (benchmarks/bench_frequency.py).
+    ``dlahqr``, the QR iteration ``dgeev`` itself uses below 75 states) computed with only
+    the m rows ``[Cx D; (D^-1 G)^T]`` carried through the orthogonal transformations, and
+    ``T W = W Lambda`` (``dtrevc``; W block upper triangular), the eigenvectors are
+    ``V = D U W``, so ``Cx V = (Cx D U) W`` and ``V^-1 G = W^-1 (U^T D^-1 G)`` by block
+    back-substitution. ``dgeev`` and a dense inverse take over where the iteration does not
+    converge and for models with m not below the number of states N, where carrying the rows
+    saves nothing. Samples whose eigenvectors have a condition number above 1e10 are solved
+    directly per frequency (``direct``): on the Schur route the 1-norm condition number of W
+    (columns of unit 2-norm), whose 2-norm one is that of ``U W``, the eigenvectors of the
+    balanced matrix, in which the modal form is computed; on the dgeev route that of V.
+    Cost on the reference vehicle (68 states, 4 inputs, 2 outputs): 0.88 ms per sample
+    against 1.23 ms by ``dgeev`` and an inverse (benchmarks/bench_frequency.py); on random
+    models the route was also the faster at N = 100 and 200 (2.4 vs 4.0 ms, 12.7 vs 14.8 ms),
+    where ``dgeev`` iterates by ``dlaqr0`` instead.
 
     Examples
     --------

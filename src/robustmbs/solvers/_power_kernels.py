@@ -62,8 +62,9 @@ def _call(typingctx, fn, args):  # pragma: no cover - compiled
     buffer is an argument of the call and alive through it (a buffer freed early and
     reused by the next small allocation is how LAPACK once read a zeroed SIDE).
     """
+    # contiguous arrays only: LAPACK reads a strided view's data pointer as dense storage
     if not (isinstance(fn, types.Integer) and isinstance(args, types.BaseTuple)
-            and all(isinstance(a, types.Array) for a in args)):
+            and all(isinstance(a, types.Array) and a.layout in ("C", "F") for a in args)):
         return None
     sig = types.void(fn, args)
 

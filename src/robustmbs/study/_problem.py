@@ -30,7 +30,7 @@ ones delayed by L/V) and the weighted ``|.|^2`` are accumulated in compiled code
 ``C3`` (the four suspension dampers) has rank 4, so at a fixed d5 every d3 is a rank-4
 update of one modal form per sample (the Woodbury identity), which
 :class:`robustmbs.solvers.OutputPowerFamily` reduces to a few polynomials in d3 per
-frequency: a further d3 costs about 1/250 of a design (benchmarks/bench_frequency.py).
+frequency: a further d3 costs 1/150 to 1/270 of a design (benchmarks/bench_frequency.py).
 The cost map (a tensor grid: ``rank_update=True`` of
 :meth:`RideComfortProblem.performance_batch`) groups its designs by d5 that way, and
 :meth:`RideComfortProblem.line` keeps one such family for a search over d3 at a fixed d5.
@@ -1049,8 +1049,8 @@ class RideComfortProblem:
 class ComfortLine:
     """G of every sample of a :class:`RideComfortProblem` along d3 at one d5 and level.
 
-    Built by :meth:`RideComfortProblem.line`: one eigendecomposition per sample (at
-    d3 = d3_ref), then :meth:`G` costs about 1/250 of a design per d3 value
+    Built by :meth:`RideComfortProblem.line`: one modal form per sample (at
+    d3 = d3_ref), then :meth:`G` costs 1/150 to 1/270 of a design per d3 value
     (:class:`robustmbs.solvers.OutputPowerFamily`); for a 1-D search over d3.
     """
 
