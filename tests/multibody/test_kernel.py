@@ -157,6 +157,11 @@ def test_groups_split_for_threads_and_compare_bits():
     assert gstart.tolist() == [0, 3, 5, 6]
     assert _kernel._split(gstart, 2).tolist() == [0, 1, 3]
     assert _kernel._split(gstart, 1).tolist() == [0, 3]
+    # equal positions but another velocity (the digest sees only f): not the same motion
+    df = f.copy()
+    df[4, 1, 0] = 2.0
+    order, gstart = _kernel._groups(KN, f, df, f.copy())
+    assert gstart.tolist() == [0, 4, 5, 6] and order.tolist() == [0, 1, 2, 3, 4, 5]
 
 
 def test_a_group_stops_where_its_motion_fails(vehicle_batch, monkeypatch):

@@ -1594,8 +1594,10 @@ def _groups(KN, f, df, ddf, max_size: int | None = None):
     per_sample = tuple(x.view(np.int64) for x in (*KN[4:8], f, df, ddf))  # bits, NaN-safe
     groups: dict[bytes, list[list[int]]] = {}
     for s in range(S):
+        # the digest of the rows and the positions f finds the candidates (a third of the
+        # bytes: hashing is ~1 % of a chunk of distinct roads); the comparison takes them all
         h = hashlib.blake2b(digest_size=16)
-        for x in per_sample:
+        for x in per_sample[:5]:
             h.update(x[s].tobytes())
         for members in groups.setdefault(h.digest(), []):
             if all(np.array_equal(x[s], x[members[0]]) for x in per_sample):
