@@ -10,7 +10,8 @@ Prints, in one run:
    (``robustmbs.solvers.weighted_output_power``), on 1 and 2 threads, their ratio and how
    far apart their G are (the baseline's quadrature error);
 3. the floor of the new path: LAPACK dgeev alone per sample, and the modal form alone
-   (``R V``, ``V^-1 G``) by each route: dgeev and a dense inverse (the former route, now
+   (``R V``, ``V^-1 G``; also on random models of 100 and 200 states, where dgeev iterates
+   by dlaqr0) by each route: dgeev and a dense inverse (the former route, now
    the fallback), and the real Schur route that the solvers take (dgebal, dgehrd, dormhr,
    dlahqr carrying only the output and input rows, dtrevc, a block back-substitution);
 4. the 21 x 21 cost map x 500 samples: the baseline's rank-update path extrapolated from
@@ -176,6 +177,25 @@ def main() -> None:
           f"the modal form (R V, V^-1 G) by dgeev + inverse {1e3 * t_modal[kernels.ROUTE_DGEEV]:.2f} ms, by the Schur "
           f"route {1e3 * t_schur:.2f} ms/sample -> {t_schur * N:.2f} s on 1 thread, {t_schur * N / 2:.2f} s on 2 "
           f"ideally")
+    # larger models, where dgeev iterates by dlaqr0 (N >= 75) instead of dlahqr: random damped
+    # models with the vehicle's rows (2 outputs, 3 orders x 4 inputs), 8 of each size
+    rng = np.random.default_rng(5)
+    for n in (50, 100):
+        G = rng.standard_normal((8, n, n))
+        Mr = G @ np.swapaxes(G, 1, 2) + n * np.eye(n)
+        Xr = np.linalg.solve(Mr, np.concatenate([10 * Mr, 0.3 * Mr + 0.01 * G @ np.swapaxes(G, 1, 2),
+                                                 rng.standard_normal((8, n, 12))], axis=2))
+        Rzr, Rvr = rng.standard_normal((8, 2, n)), rng.standard_normal((8, 2, n))
+        t_r = {}
+        for route in (kernels.ROUTE_DGEEV, kernels.ROUTE_SCHUR):
+            def rand(route=route, Xr=Xr, Rzr=Rzr, Rvr=Rvr):
+                for k in range(8):
+                    assert kernels.modal_form(Xr[k], Rzr[k], Rvr[k], 1e10, kernels.LAPACK, route)[:2] == (
+                        kernels.MODAL_OK, route)
+            rand()
+            t_r[route] = best_of(rand) / 8
+        print(f"  random model of {2 * n} states: modal form by dgeev + inverse {1e3 * t_r[kernels.ROUTE_DGEEV]:.2f} "
+              f"ms, by the Schur route {1e3 * t_r[kernels.ROUTE_SCHUR]:.2f} ms")
 
     # 4. the cost map, 21 x 21 designs x S samples
     S_map = args.map_samples

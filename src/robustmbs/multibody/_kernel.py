@@ -29,8 +29,9 @@ Structure exploited (what makes it fast)
   factorised by a dense Cholesky (n_rows = 20 for the reference vehicle).
 * The massless bodies' motion is computed once per group of samples that share their drive
   and those bodies' rows, bit for bit (:func:`_groups`): in a study the designs of one
-  sample share its road. Measured on the reference vehicle (100 s, one thread): two designs
-  of a sample 4.67 s unshared, 4.29 s shared (the motion is ~16 % of a sample's cost).
+  sample share its road. Measured on the reference vehicle (benchmarks/bench_vehicle_batch.py,
+  its last line: 8 roads x 2 designs, 20 s): 1.08x in wall time, 9 % less CPU, bit-equal
+  (the motion is ~16 % of a sample's cost).
 * No allocation in the time loop: work arrays are allocated once per sample per chunk of
   ``KERNEL_CHUNK`` steps; 3-vectors are tuples (registers); arrays are indexed, not sliced.
 * No reference counting in the time loop: its functions allocate nothing and are compiled
@@ -810,37 +811,14 @@ def _accelerations(nd, nb, IN, CN, FE, r, p, v, w, kin, f, df, ddf, wk, acc, lam
 def _project(nd, nb, IN, CN, r, p, v, w, kin, f, df, ddf, wk, tol):
     """Mass-weighted projection of positions (Newton, 10 iterations at most) and velocities
     onto the constraints (BoundModel.project); returns the position and velocity residuals."""
-    rA, RA, vA, WA, _F, _T, Cb, Cbod, MiCt, A, phi, gam, vrhs, y, cc, x6 = wk
+    _rA, _RA, _vA, _WA, _F, _T, Cb, Cbod, MiCt, A, phi, _gam, vrhs, y, _cc, x6 = wk
     nr = phi.shape[0]
     if nr == 0:
         return 0.0, 0.0, True
-    moved = True
-    for _ in range(10):
-        _fill(nd, r, p, v, w, kin, rA, RA, vA, WA)
-        _cterms(nd, nb, CN, kin, rA, RA, vA, WA, f, df, ddf, Cb, Cbod, phi, gam, vrhs, cc)
-        err = 0.0
-        for k in range(nr):
-            err = max(err, abs(phi[k]))
-        if err < tol:
-            moved = False
-            break
-        if not _schur(nr, IN, Cb, Cbod, MiCt, A):
-            return np.inf, np.inf, False
-        for k in range(nr):
-            y[k] = phi[k]
-        _chol_solve(A, nr, y)
-        x6[:] = 0.0
-        _sub_minv_ct(nr, Cbod, MiCt, y, x6)  # x6 = dx = -M^-1 C^T A^-1 phi
-        for b in range(nd):
-            for k in range(3):
-                r[b, k] += x6[b, k]
-            d0, d1, d2, d3 = _rotvec_to_quat(x6[b, 3], x6[b, 4], x6[b, 5])
-            q0, q1, q2, q3 = _qmul(p[b, 0], p[b, 1], p[b, 2], p[b, 3], d0, d1, d2, d3)
-            nrm = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-            p[b, 0], p[b, 1], p[b, 2], p[b, 3] = q0 / nrm, q1 / nrm, q2 / nrm, q3 / nrm
-    if moved:  # else the last evaluation above is at the final positions already
-        _fill(nd, r, p, v, w, kin, rA, RA, vA, WA)
-        _cterms(nd, nb, CN, kin, rA, RA, vA, WA, f, df, ddf, Cb, Cbod, phi, gam, vrhs, cc)
+    # positions: the Newton of the linearisation's projection, which leaves the rows at the
+    # final positions in wk
+    if not _project_positions(nd, nb, IN, CN, r, p, v, w, kin, f, df, ddf, wk, tol):
+        return np.inf, np.inf, False
     ep = 0.0
     for k in range(nr):
         ep = max(ep, abs(phi[k]))
@@ -1159,7 +1137,7 @@ def _project_positions(nd, nb, IN, CN, r, p, v, w, kin, f, df, ddf, wk, tol):
     """Mass-weighted projection of the positions alone, ``BoundModel.project(velocities=
     False)``: Newton until max |phi| < tol, 10 steps at most. False if ``C M^-1 C^T`` is
     singular. Leaves in ``wk`` the rows (``_cterms``) at the final positions, and no
-    factorisation to reuse."""
+    factorisation to reuse. Also the position half of the RK4 step's :func:`_project`."""
     rA, RA, vA, WA, _F, _T, Cb, Cbod, MiCt, A, phi, gam, vrhs, y, cc, x6 = wk
     nr = phi.shape[0]
     for it in range(11):

@@ -298,9 +298,9 @@ def weighted_output_power(
     (columns of unit 2-norm), whose 2-norm one is that of ``U W``, the eigenvectors of the
     balanced matrix, in which the modal form is computed; on the dgeev route that of V.
     Cost on the reference vehicle (68 states, 4 inputs, 2 outputs): 0.88 ms per sample
-    against 1.23 ms by ``dgeev`` and an inverse (benchmarks/bench_frequency.py); on random
-    models the route was also the faster at N = 100 and 200 (2.4 vs 4.0 ms, 12.7 vs 14.8 ms),
-    where ``dgeev`` iterates by ``dlaqr0`` instead.
+    against 1.23 ms by ``dgeev`` and an inverse (benchmarks/bench_frequency.py, which also
+    times random models of N = 100 and 200 states, where ``dgeev`` iterates by ``dlaqr0``:
+    seen 2.3 vs 3.6 ms and 14.1 vs 17.1 ms for the Schur route and ``dgeev``).
 
     Examples
     --------
