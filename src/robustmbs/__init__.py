@@ -7,8 +7,14 @@ model, Eq. 1 of Batou & Soize's paper), :mod:`robustmbs.solvers`, :mod:`robustmb
 :mod:`robustmbs.study` (studies, results, report) and the ``robustmbs`` command line.
 """
 
+from importlib.metadata import PackageNotFoundError, version
+
 from robustmbs.errors import InputError, ModelError, SimulationError
 
-__version__ = "0.1.0"
+try:
+    # pyproject.toml is the one place the version is written; the installed metadata carries it
+    __version__ = version("robustmbs")
+except PackageNotFoundError:  # a source tree on sys.path that was never installed
+    __version__ = "0+unknown"
 
 __all__ = ["InputError", "ModelError", "SimulationError", "__version__"]
