@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import re
+from importlib.metadata import version
 from pathlib import Path
 
 import pytest
+import typer
 import xarray as xr
 from typer.testing import CliRunner
 
@@ -48,6 +51,41 @@ def test_help_lists_the_commands():
     assert res.exit_code == 0
     for cmd in ("study", "simulate", "propagate", "optimize", "robustness"):
         assert cmd in res.output
+
+
+def test_version_is_the_installed_metadata():
+    res = runner.invoke(app, ["--version"])
+    assert res.exit_code == 0, res.output
+    assert res.output.strip() == f"robustmbs {version('robustmbs')}"
+
+
+def _flat(text: str) -> str:
+    """Whitespace runs to one space: the help is wrapped to the terminal's width."""
+    return re.sub(r"\s+", " ", text).strip()
+
+
+def _commands() -> list[tuple[list[str], object]]:
+    root = typer.main.get_command(app)
+    # typer vendors its own click: the group is recognised by its commands, not by click's class
+    return [([], root)] + [([name], cmd) for name, cmd in sorted(root.commands.items())]
+
+
+_COMMANDS = _commands()
+
+
+@pytest.mark.parametrize(("path", "command"), _COMMANDS, ids=[" ".join(p) or "robustmbs" for p, _ in _COMMANDS])
+def test_help_shows_every_help_string_whole(path, command):
+    # every option's and argument's help, and the command's own text, appear verbatim (units in
+    # brackets such as "[m/s]" were once swallowed as rich markup: "Speed ; default...")
+    res = runner.invoke(app, [*path, "--help"], terminal_width=100)
+    assert res.exit_code == 0, res.output
+    shown = _flat(res.output)
+    texts = [p.help for p in command.params if getattr(p, "help", None)]
+    assert texts, f"{path}: no help strings found to check"
+    if command.help:
+        texts.append(command.help.split("\n\n")[0])
+    for text in texts:
+        assert _flat(text) in shown, f"`robustmbs {' '.join(path)} --help` lost text of {text!r}"
 
 
 def test_simulate_writes_histories_and_psds(tiny, tmp_path):

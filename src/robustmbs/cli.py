@@ -27,6 +27,9 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # help strings are plain text: units such as "[m/s]" would otherwise be taken as rich markup
+    # tags and vanish from the help
+    rich_markup_mode=None,
 )
 _err = Console(stderr=True)
 _out = Console()
@@ -41,6 +44,22 @@ DesignOpt = Annotated[
     tuple[float, float] | None, typer.Option("--design", "-d", help="Design d3 d5 [N s/m]; default d_init.")
 ]
 Speed = Annotated[float | None, typer.Option(help="Speed [m/s]; default: the study's (calibrated or given).")]
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from robustmbs import __version__
+
+        _out.print(f"robustmbs {__version__}", highlight=False, markup=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[bool, typer.Option("--version", callback=_print_version, is_eager=True,
+                                          help="Print the installed version and exit.")] = False,
+) -> None:
+    """Robust design of multibody systems under uncertainty (Monte Carlo ride comfort)."""
 
 
 class _RichProgress:
