@@ -34,7 +34,7 @@ def test_mean_and_variance_of_G_are_the_stochastic_layer_estimates():
     # the library's one definition of these estimators and their intervals. The design layer
     # vectorises them over designs and failure masks; the two must agree to rounding
     # (rtol 1e-12: the same sums in another order). A small, skewed sample (n = 12, squared
-    # normals) makes the variance interval's lower bound clip at 0, which it must do in both.
+    # normals) with a failed row exercises the masked trimmed mean of Bonett's interval.
     rng = np.random.default_rng(11)
     G = rng.standard_normal((13, 2)) ** 2
     G[5, 1] = np.nan  # a failed sample, left out of both
@@ -118,16 +118,68 @@ def test_one_dimensional_G_is_one_component():
     assert c.mean_G.value.shape == (1,)
 
 
-def test_confidence_sets_interval_width(toy):
-    # The half width is t_{n-1, (1+c)/2} * stderr: check at two levels (scipy t quantiles).
-    from scipy import stats
-
+def test_cost_interval_is_halls_on_Y_at_every_level(toy):
+    # D is the mean of Y = ||G - g*||^2: its interval is the stochastic layer's Hall
+    # interval on Y (the same numbers to rounding), at two levels.
     G = toy.performance(np.array([1.0, 1.0]))
+    y = np.sum((G - TARGET) ** 2, axis=1)
     for conf in (0.9, 0.99):
         c = robust_cost(G, TARGET, confidence=conf)
-        q = stats.t.ppf(0.5 + conf / 2, toy.N - 1)
-        assert c.ci_high - c.value == pytest.approx(q * c.stderr, rel=1e-12)
+        ref = mean_estimate(y, conf, method="hall")
+        assert (c.value, c.stderr, c.ci_low, c.ci_high) == pytest.approx(
+            (ref.value, ref.stderr, ref.ci_low, ref.ci_high), rel=1e-12
+        )
         assert c.confidence == conf
+
+
+@pytest.mark.parametrize("n", [5, 16, 50])
+def test_cost_stderr_is_exactly_the_mean_stderr_of_Y(n):
+    # Closed form, written out: se(D) = sqrt(sum_i (Y_i - Ybar)^2 / (n - 1) / n). The
+    # check is two-sided and exact to rounding (1e-13), so a divisor n - 1 in place of n
+    # (a factor sqrt(n / (n - 1)), 3 % at n = 16) or n in place of n - 1 fails it.
+    rng = np.random.default_rng(n)
+    G = rng.normal(1.0, 0.3, size=(n, 2))
+    c = robust_cost(G, TARGET)
+    y = [float(np.sum((G[i] - TARGET) ** 2)) for i in range(n)]
+    ybar = sum(y) / n
+    se = (sum((v - ybar) ** 2 for v in y) / (n - 1) / n) ** 0.5
+    assert c.stderr == pytest.approx(se, rel=1e-13)
+    assert c.stderr == pytest.approx(mean_estimate(np.array(y)).stderr, rel=1e-13)
+    wrong = (sum((v - ybar) ** 2 for v in y) / (n - 1) / (n - 1)) ** 0.5
+    assert c.stderr != pytest.approx(wrong, rel=1e-3)
+
+
+def test_paired_stderr_is_exactly_the_mean_stderr_of_the_difference():
+    # se(D_b - D_a) = sd(Y_b - Y_a) / sqrt(n) over the samples valid at both; the interval
+    # is Hall's on the differences. Exact to rounding, two-sided.
+    rng = np.random.default_rng(5)
+    xi = rng.standard_normal((16, 2))
+    Ga, Gb = 1.0 + 0.3 * xi, 1.1 + 0.35 * xi + 0.05 * xi**2
+    diff = paired_difference(robust_cost(Gb, TARGET), robust_cost(Ga, TARGET))
+    delta = np.sum((Gb - TARGET) ** 2, axis=1) - np.sum((Ga - TARGET) ** 2, axis=1)
+    se = np.sqrt(np.sum((delta - delta.mean()) ** 2) / 15 / 16)
+    assert diff.stderr == pytest.approx(se, rel=1e-13)
+    ref = mean_estimate(delta, method="hall")
+    assert (diff.ci_low, diff.ci_high) == pytest.approx((ref.ci_low, ref.ci_high), rel=1e-12)
+
+
+def test_var_G_is_bonetts_interval_on_each_component():
+    # var_G is variance_estimate's (Bonett's) on each component; its stderr is the exact
+    # Var(s^2) formula with Bonett's kurtosis estimate (closed form below, term by term).
+    from scipy import stats as st
+
+    rng = np.random.default_rng(6)
+    G = rng.gamma(4.0, size=(16, 2))
+    c = robust_cost(G, TARGET)
+    n = 16
+    for j in range(2):
+        x = G[:, j]
+        s2 = np.var(x, ddof=1)
+        m = st.trim_mean(x, 1 / (2 * np.sqrt(n - 4)))
+        kurt = n * np.sum((x - m) ** 4) / np.sum((x - x.mean()) ** 2) ** 2
+        assert c.var_G.stderr[j] == pytest.approx(s2 * np.sqrt((kurt - (n - 3) / (n - 1)) / n), rel=1e-12)
+        ref = variance_estimate(x)
+        assert (c.var_G.ci_low[j], c.var_G.ci_high[j]) == pytest.approx((ref.ci_low, ref.ci_high), rel=1e-12)
 
 
 def test_crn_paired_ci_is_tighter_and_covers_true_difference(toy, make_toy):

@@ -85,9 +85,132 @@ def test_variance_stderr_matches_normal_theory():
     assert e.value == pytest.approx(9.0, abs=4 * e.stderr)
 
 
-def test_variance_lower_bound_is_clipped_at_zero():
-    e = variance_estimate([0.0] * 10 + [10.0])  # one outlier: a huge fourth moment
-    assert e.ci_low == 0.0 < e.value < e.ci_high
+def test_variance_interval_is_positive_and_longer_above():
+    # The log-scale interval is asymmetric like the law of s^2; one outlier (a huge fourth
+    # moment) widens it but cannot push the lower bound below 0 (the former symmetric
+    # interval clipped at 0 here).
+    e = variance_estimate([0.0] * 10 + [10.0])
+    assert 0.0 < e.ci_low < e.value < e.ci_high
+    assert e.ci_high - e.value > e.value - e.ci_low
+
+
+def _bonett_oracle(x, confidence=0.95):
+    # Bonett (2006), eqs. (1)-(3), written out for one sample with scipy's trimmed mean
+    # (which cuts int(p n) values at each end, the rule of the paper).
+    n = len(x)
+    z = stats.norm.ppf(0.5 + confidence / 2)
+    m = stats.trim_mean(x, 1.0 / (2.0 * math.sqrt(n - 4)))
+    s2 = np.var(x, ddof=1)
+    kurt = n * np.sum((x - m) ** 4) / np.sum((x - np.mean(x)) ** 2) ** 2
+    c = n / (n - z)
+    half = z * c * math.sqrt((kurt - (n - 3) / n) / (n - 1))
+    se = s2 * math.sqrt((kurt - (n - 3) / (n - 1)) / n)
+    return se, c * s2 * math.exp(-half), c * s2 * math.exp(half)
+
+
+@pytest.mark.parametrize("n", [5, 6, 7, 8, 9, 10, 16, 50])
+def test_variance_interval_and_stderr_are_bonetts_closed_form(n):
+    # Reference: the closed form of the Notes evaluated term by term on one sample
+    # (exact to rounding, rtol 1e-12), on skewed data where the trimmed mean matters.
+    x = np.random.default_rng(n).gamma(2.0, size=n)
+    e = variance_estimate(x, 0.9)
+    se, lo, hi = _bonett_oracle(x, 0.9)
+    assert e.value == pytest.approx(np.var(x, ddof=1), rel=1e-13)
+    assert (e.stderr, e.ci_low, e.ci_high) == pytest.approx((se, lo, hi), rel=1e-12)
+
+
+@pytest.mark.parametrize("n", [6, 8, 10])
+def test_variance_interval_on_two_point_data_has_a_closed_form(n):
+    # x = -1, +1 in equal numbers: s^2 = n / (n - 1), trimmed mean 0, kurtosis estimate 1.
+    # Then stderr = s^2 sqrt((1 - (n-3)/(n-1)) / n) = s^2 sqrt(2 / (n (n-1))) and the
+    # interval is c s^2 exp(-/+ z c sqrt(3 / (n (n-1)))), c = n / (n - z).
+    x = np.array([-1.0, 1.0] * (n // 2))
+    e = variance_estimate(x)
+    s2, z = n / (n - 1), stats.norm.ppf(0.975)
+    c = n / (n - z)
+    half = z * c * math.sqrt(3.0 / (n * (n - 1)))
+    assert e.stderr == pytest.approx(s2 * math.sqrt(2.0 / (n * (n - 1))), rel=1e-13)
+    assert (e.ci_low, e.ci_high) == pytest.approx((c * s2 * math.exp(-half), c * s2 * math.exp(half)), rel=1e-13)
+
+
+@pytest.mark.parametrize("n", [5, 6, 7, 8, 9, 10])
+def test_chi2_variance_is_the_exact_normal_theory_interval(n):
+    # Normal theory: (n-1) s^2 / sigma^2 ~ chi^2_{n-1}; Var(s^2) = 2 sigma^4 / (n - 1), so
+    # stderr = s^2 sqrt(2 / (n - 1)) exactly. Its coverage is exact (4 binomial sigma).
+    x = np.random.default_rng(20 + n).normal(0.0, 2.0, size=(n, R))
+    e = variance_estimate(x, method="chi2")
+    s2 = x.var(axis=0, ddof=1)
+    np.testing.assert_allclose(e.stderr, s2 * math.sqrt(2.0 / (n - 1)), rtol=1e-13)
+    np.testing.assert_allclose(e.ci_low, (n - 1) * s2 / stats.chi2.ppf(0.975, n - 1), rtol=1e-13)
+    np.testing.assert_allclose(e.ci_high, (n - 1) * s2 / stats.chi2.ppf(0.025, n - 1), rtol=1e-13)
+    assert abs(coverage(e, 4.0) - 0.95) < BINOMIAL_4SIGMA
+
+
+@pytest.mark.parametrize("n", [5, 6, 7, 8, 9, 10])
+def test_bonett_variance_against_the_chi2_reference_at_small_n(n):
+    # What Bonett's method implies against the exact chi-square interval on normal samples
+    # at n = 5..10: with the normal kurtosis 3 in its formula, its bounds would be the
+    # chi-square ones times the closed-form factors r_hi > 1 and r_lo < 1 below (its small
+    # sample factor c = n / (n - z) widens it: r_hi = 2.68 at n = 5, 1.28 at n = 10). Its
+    # kurtosis estimate is low on average for normal samples, so its median bounds lie
+    # between the exact ones and those (seen: 2.35 of 2.68 at n = 5, 1.13 of 1.28 at n = 10).
+    # It is therefore conservative there (seen 0.96-0.99), never below the exact level by
+    # more than the binomial tolerance.
+    x = np.random.default_rng(40 + n).normal(0.0, 2.0, size=(n, R))
+    b = variance_estimate(x)
+    ref = variance_estimate(x, method="chi2")
+    z = stats.norm.ppf(0.975)
+    c = n / (n - z)
+    half = z * c * math.sqrt((3.0 - (n - 3) / n) / (n - 1))
+    r_hi = c * math.exp(half) * stats.chi2.ppf(0.025, n - 1) / (n - 1)
+    r_lo = c * math.exp(-half) * stats.chi2.ppf(0.975, n - 1) / (n - 1)
+    assert 1.0 < np.median(b.ci_high / ref.ci_high) < r_hi
+    assert r_lo < np.median(b.ci_low / ref.ci_low) < 1.0
+    assert 0.95 - BINOMIAL_4SIGMA < coverage(b, 4.0) < 0.998
+
+
+@pytest.mark.parametrize(("law", "n"), [("normal", 16), ("normal", 50), ("gamma16", 16)])
+def test_bonett_variance_holds_its_level_for_near_normal_samples(law, n):
+    # The bar: nominal within 1.5 points for near-normal samples at n >= 16. The
+    # former symmetric interval covered 0.83 at n = 16 (normal) and fails this by far.
+    rng = np.random.default_rng(60 + n)
+    x = rng.standard_normal((n, R)) if law == "normal" else rng.gamma(16.0, size=(n, R))
+    truth = 1.0 if law == "normal" else 16.0
+    assert abs(coverage(variance_estimate(x), truth) - 0.95) < 0.015
+
+
+def test_hall_mean_interval_is_the_inverse_of_halls_transformation():
+    # Reference: Hall's g(t) = t + a t^2 + a^2 t^3 / 3 + a / 2 inverted numerically (brentq)
+    # at the Student quantiles; the closed-form inverse must agree to 1e-10 relative.
+    from scipy.optimize import brentq
+
+    x = np.random.default_rng(70).exponential(size=16)
+    e = mean_estimate(x, 0.9, method="hall")
+    n, m, s = 16, x.mean(), x.std(ddof=1)
+    se = s / math.sqrt(n)
+    a = (np.mean((x - m) ** 3) / s**3) / (3 * math.sqrt(n))
+
+    def g(t):
+        return t + a * t * t + a * a * t**3 / 3 + a / 2
+
+    q = stats.t.ppf(0.95, n - 1)
+    lo = m - se * brentq(lambda t: g(t) - q, -50, 50, xtol=1e-14)
+    hi = m - se * brentq(lambda t: g(t) + q, -50, 50, xtol=1e-14)
+    assert e.stderr == pytest.approx(se, rel=1e-13)
+    assert (e.ci_low, e.ci_high) == pytest.approx((lo, hi), rel=1e-10)
+    sym = mean_estimate(np.array([-1.0, 0.0, 1.0, -2.0, 2.0]), method="hall")
+    t = mean_estimate(np.array([-1.0, 0.0, 1.0, -2.0, 2.0]))
+    assert (sym.ci_low, sym.ci_high) == pytest.approx((t.ci_low, t.ci_high), rel=1e-12)
+
+
+def test_hall_mean_interval_corrects_the_t_intervals_undercoverage_under_skew():
+    # Exponential(1) samples, n = 16: Student's t covers about 0.92 (misses above), Hall's
+    # 0.94-0.95. The t figure is asserted to be outside the 1.5-point band, so that the
+    # test shows the correction, not the law's mildness.
+    x = np.random.default_rng(71).exponential(size=(16, R))
+    cov_t = coverage(mean_estimate(x), 1.0)
+    cov_h = coverage(mean_estimate(x, method="hall"), 1.0)
+    assert cov_t < 0.935 and abs(cov_h - 0.95) < 0.015
 
 
 def test_covariance_diagonal_is_the_variance_estimate_and_matrix_symmetric():
@@ -188,6 +311,13 @@ def test_mean_interval_brackets_the_mean_and_ignores_order(x):
     e = mean_estimate(x)
     assert e.ci_low <= e.value <= e.ci_high
     assert mean_estimate(x[::-1]).value == pytest.approx(e.value, rel=1e-12, abs=1e-9)
+
+
+def test_unknown_methods_are_refused():
+    with pytest.raises(InputError, match=r"`method` must be one of \['t', 'hall'\], got 'z'"):
+        mean_estimate([1.0, 2.0, 3.0], method="z")  # type: ignore[arg-type]
+    with pytest.raises(InputError, match=r"`method` must be one of \['bonett', 'chi2'\]"):
+        variance_estimate([1.0, 2.0, 3.0], method="normal")  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("fn", [mean_estimate, variance_estimate, covariance_estimate])

@@ -16,7 +16,7 @@ from scipy import stats
 from robustmbs._typing import ArrayLike, FloatArray
 from robustmbs._validation import _fmt, check_finite
 from robustmbs.errors import InputError
-from robustmbs.stochastic._estimators import Estimate
+from robustmbs.stochastic._estimators import Estimate, mean_arrays, variance_arrays
 
 BoolArray = npt.NDArray[np.bool_]
 
@@ -34,7 +34,8 @@ class CostEstimate:
         ``D``, the sample mean of ``Y = ||G - g*||^2`` over the valid samples, in the squared
         unit of ``G`` (for ride comfort, m^2/s^4).
     stderr, ci_low, ci_high : float
-        Standard error of ``value`` and its confidence interval (CLT, Student t quantile).
+        Standard error of ``value``, ``s_Y / sqrt(n)``, and its confidence interval (Hall's
+        skewness-corrected t interval on ``Y``, see :func:`robust_cost`).
     confidence : float
         Level of every interval here.
     variance_part : float
@@ -46,7 +47,8 @@ class CostEstimate:
         Per-component sample mean of ``G``, arrays of shape (n_g,).
     var_G : Estimate
         Per-component unbiased (1/(n-1)) sample variance of ``G``, shape (n_g,), the figure a
-        table such as the paper's Table 1 reports; note ``variance_part == (n-1)/n *
+        table such as the paper's Table 1 reports, with Bonett's interval
+        (:func:`~robustmbs.stochastic.variance_estimate`); note ``variance_part == (n-1)/n *
         sum(var_G.value)``.
     n : int
         Number of valid samples (finite row, not masked as failed).
@@ -196,66 +198,47 @@ def cost_arrays(
     """Cost statistics of several designs at once, vectorised over the leading axes.
 
     ``g`` has shape (..., N, n_g), ``valid`` (..., N). Returns arrays with the leading shape
-    (scalar quantities) or leading shape + (n_g,) (per-component ones).
+    (scalar quantities) or leading shape + (n_g,) (per-component ones). The means, variances
+    and their intervals come from the stochastic layer's one implementation
+    (:func:`~robustmbs.stochastic._estimators.mean_arrays`,
+    :func:`~robustmbs.stochastic._estimators.variance_arrays`), so that they equal
+    :func:`~robustmbs.stochastic.mean_estimate` and
+    :func:`~robustmbs.stochastic.variance_estimate` on the valid rows.
     """
     n = valid.sum(axis=-1)
     n1 = np.maximum(n, 1)[..., None]
-    nm1 = np.maximum(n - 1, 1)[..., None]
     w = valid[..., None]
 
     # Failed rows become zeros before any sum, so a NaN never enters a statistic.
     dev = np.where(w, g - target, 0.0)
     y = np.where(valid, np.sum(dev * dev, axis=-1), np.nan)
-    y0 = np.where(valid, y, 0.0)
-    D = y0.sum(axis=-1) / n1[..., 0]
-    sY2 = np.where(valid, (y0 - D[..., None]) ** 2, 0.0).sum(axis=-1) / nm1[..., 0]
-    D_se = np.sqrt(sY2 / n1[..., 0])
+    # D is the mean of the right-skewed Y: Hall's skewness-corrected t interval (see
+    # robust_cost's Notes), its standard error s_Y / sqrt(n) as for any mean.
+    D, D_se, D_lo, D_hi = (v[..., 0] for v in mean_arrays(y[..., None], valid, confidence, "hall"))
+    mean, mean_se, mean_lo, mean_hi = mean_arrays(g, valid, confidence, "t")
+    var_u, var_se, var_lo, var_hi = variance_arrays(g, valid, confidence, "bonett")
 
-    mean = np.where(w, g, 0.0).sum(axis=-2) / n1
-    c = np.where(w, g - mean[..., None, :], 0.0)
-    c2 = c * c
-    ss = c2.sum(axis=-2)
-    var_n = ss / n1
-    var_u = ss / nm1
-    m4 = (c2 * c2).sum(axis=-2) / n1
-    mean_se = np.sqrt(var_u / n1)
-    # Asymptotic variance of the unbiased sample variance, (m4 - (n-3)/(n-1) s^4) / n; it can
-    # dip below 0 for tiny n through rounding and sampling, hence the clip.
-    var_se = np.sqrt(np.maximum(m4 - (n1 - 3) / nm1 * var_u**2, 0.0) / n1)
-
+    c = np.where(w, g - np.where(np.isnan(mean), 0.0, mean)[..., None, :], 0.0)
+    var_n = (c * c).sum(axis=-2) / n1
     variance_part = var_n.sum(axis=-1)
     bias2 = ((mean - target) ** 2).sum(axis=-1)
-
-    q = t_quantile(confidence, n)
-    # The interval of a variance takes the sample variance as normal (its asymptotic law), as
-    # robustmbs.stochastic.variance_estimate does: the normal quantile, not Student's (which
-    # is exact only for the mean of normal samples), and a lower bound clipped at 0.
-    z = float(stats.norm.ppf(0.5 + 0.5 * confidence))
     none = n < 1
-    few = n < 2
-    D = np.where(none, np.nan, D)
-    D_se = np.where(few, np.nan, D_se)
     variance_part = np.where(none, np.nan, variance_part)
-    bias2 = np.where(none, np.nan, bias2)
-    mean = np.where(none[..., None], np.nan, mean)
-    var_u = np.where(few[..., None], np.nan, var_u)
-    mean_se = np.where(few[..., None], np.nan, mean_se)
-    var_se = np.where(few[..., None], np.nan, var_se)
     return {
         "D": D,
         "D_se": D_se,
-        "D_lo": D - q * D_se,
-        "D_hi": D + q * D_se,
+        "D_lo": D_lo,
+        "D_hi": D_hi,
         "variance_part": variance_part,
         "bias2": bias2,
         "mean": mean,
         "mean_se": mean_se,
-        "mean_lo": mean - q[..., None] * mean_se,
-        "mean_hi": mean + q[..., None] * mean_se,
+        "mean_lo": mean_lo,
+        "mean_hi": mean_hi,
         "var": var_u,
         "var_se": var_se,
-        "var_lo": np.maximum(var_u - z * var_se, 0.0),
-        "var_hi": var_u + z * var_se,
+        "var_lo": var_lo,
+        "var_hi": var_hi,
         "n": n,
         "n_failed": valid.shape[-1] - n,
         "y": y,
@@ -337,19 +320,32 @@ def robust_cost(
 
     an identity that holds exactly on the estimates when the variance part uses the 1/n
     normalisation (the cross term vanishes since ``sum_i (G_i - Gbar) = 0``); ``var_G``
-    reports the unbiased 1/(n-1) per-component variance instead. ``D`` is a mean, so by the
-    central limit theorem its standard error is ``s_Y / sqrt(n)`` and the interval is
-    ``D +/- t_{n-1} s_Y / sqrt(n)``. ``mean_G`` and ``var_G`` are those of
-    :func:`~robustmbs.stochastic.mean_estimate` and
-    :func:`~robustmbs.stochastic.variance_estimate` on the valid rows: the interval of a
-    variance is normal, with the asymptotic variance of the sample variance,
-    ``(m_4 - (n-3)/(n-1) s^4) / n``, and its lower bound clipped at 0. Leaving failed samples out is
-    unbiased only if failure is independent of ``G``; ``n_failed`` says how much it matters.
+    reports the unbiased 1/(n-1) per-component variance instead.
+
+    ``D`` is a mean, so by the central limit theorem its standard error is ``s_Y / sqrt(n)``
+    exactly as :func:`~robustmbs.stochastic.mean_estimate`'s on ``Y``. ``Y`` is a sum of
+    squares and right-skewed (an exponential law when ``g*`` is the mean of two normal
+    components), and Student's interval on it covers 0.92 at n = 16 and 0.93 at n = 50,
+    missing mostly below the truth. The interval is therefore Hall's skewness-corrected t
+    interval [2]_ (``mean_estimate(Y, method="hall")``), measured by
+    benchmarks/bench_coverage.py within 1.5 points of the nominal level at n = 16, 50 and
+    200, and equal to Student's when ``Y`` is symmetric. :func:`paired_difference` uses the
+    same rule on ``Y(a) - Y(b)``.
+
+    ``mean_G`` is :func:`~robustmbs.stochastic.mean_estimate` (Student t) and ``var_G``
+    :func:`~robustmbs.stochastic.variance_estimate` (Bonett's log-scale interval [3]_, with
+    the exact ``Var(s^2) = sigma^4 (kappa - (n-3)/(n-1)) / n`` and Bonett's kurtosis estimate
+    as standard error) on the valid rows. Leaving failed samples out is unbiased only if
+    failure is independent of ``G``; ``n_failed`` says how much it matters.
 
     References
     ----------
     .. [1] A. Batou, C. Soize, "Robust design in multibody dynamics - application to
        vehicle ride-comfort optimization", Eqs. (5)-(6).
+    .. [2] P. Hall, "On the removal of skewness by transformation", *J. R. Statist. Soc. B*
+       54 (1992) 221-228.
+    .. [3] D. G. Bonett, "Approximate confidence interval for standard deviation of
+       nonnormal distributions", *Comput. Stat. Data Anal.* 50 (2006) 775-782.
 
     Examples
     --------
@@ -391,7 +387,8 @@ def paired_difference(
     Notes
     -----
     With ``Delta_i = Y_i(a) - Y_i(b)`` over the ``n`` samples valid at both designs, the
-    difference is ``mean(Delta)`` with standard error ``s_Delta / sqrt(n)``. Since
+    difference is ``mean(Delta)`` with standard error ``s_Delta / sqrt(n)`` and Hall's
+    skewness-corrected t interval, as for ``D`` itself (:func:`robust_cost`). Since
     ``Var(Delta) = Var Y(a) + Var Y(b) - 2 Cov(Y(a), Y(b))``, the positive correlation that
     common random numbers give between nearby designs is what makes it small. Where a sample
     failed at one design only, it is left out of the difference, which then differs slightly
@@ -418,16 +415,9 @@ def paired_difference(
     both = a.ok & b.ok
     n = int(both.sum())
     delta = np.where(both, a.y, 0.0) - np.where(both, b.y, 0.0)
-    q = float(t_quantile(conf, n))
-    if n >= 1:
-        value = float(delta.sum() / n)
-    else:
-        value = float("nan")
-    if n >= 2:
-        s2 = float((np.where(both, delta - value, 0.0) ** 2).sum() / (n - 1))
-        se = float(np.sqrt(s2 / n))
-    else:
-        se = float("nan")
+    # The same rule as D itself: a mean, its standard error s_Delta / sqrt(n), Hall's
+    # skewness-corrected t interval (a difference of skewed Y is skewed too).
+    value, se, lo, hi = (float(v[0]) for v in mean_arrays(delta[:, None], both, conf, "hall"))
     se_u = float(np.hypot(a.stderr, b.stderr))
     # The unpaired interval is the one for a.value - b.value from independent runs; the
     # smaller sample count of the two sets its quantile.
@@ -436,8 +426,8 @@ def paired_difference(
     return CostDifference(
         value=value,
         stderr=se,
-        ci_low=value - q * se,
-        ci_high=value + q * se,
+        ci_low=lo,
+        ci_high=hi,
         stderr_unpaired=se_u,
         ci_unpaired_low=dv - q_u * se_u,
         ci_unpaired_high=dv + q_u * se_u,

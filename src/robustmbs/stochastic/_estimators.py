@@ -25,11 +25,18 @@ __all__ = [
     "Estimate",
     "convergence_curve",
     "covariance_estimate",
+    "mean_arrays",
     "mean_estimate",
     "pdf_estimate",
     "quantile_estimate",
+    "variance_arrays",
     "variance_estimate",
 ]
+
+MeanMethod = Literal["t", "hall"]
+VarianceMethod = Literal["bonett", "chi2"]
+_MEAN_METHODS = ("t", "hall")
+_VARIANCE_METHODS = ("bonett", "chi2")
 
 # Work arrays of the kernel density band are built in chunks of samples of about this many
 # entries, so that a band on 1e6 samples does not allocate n_samples * n_grid at once.
@@ -129,8 +136,190 @@ def _z(confidence: float) -> float:
     return float(stats.norm.ppf(0.5 + 0.5 * confidence))
 
 
-def mean_estimate(x: ArrayLike, confidence: float = 0.95) -> Estimate:
-    """Sample mean with its standard error and a Student t confidence interval.
+def _check_method(name: str, method: Any, allowed: tuple[str, ...]) -> str:
+    if method not in allowed:
+        raise InputError(f"`{name}` must be one of {list(allowed)}, got {method!r}")
+    return str(method)
+
+
+def _masked_moments(
+    x: FloatArray, valid: np.ndarray
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """Counts, means and centred values of ``x`` (..., N, k) over the rows ``valid`` (..., N).
+
+    Rows not valid become exact zeros in the centred values, so no NaN of a failed row can
+    reach a sum.
+    """
+    w = valid[..., None]
+    n = valid.sum(axis=-1)
+    n1 = np.maximum(n, 1)[..., None]
+    mean = np.where(w, x, 0.0).sum(axis=-2) / n1
+    d = np.where(w, x - mean[..., None, :], 0.0)
+    return n, mean, d
+
+
+def _hall_inverse(a: FloatArray, x: float) -> FloatArray:
+    """``g^{-1}(x)`` of Hall's transformation ``g(t) = ((1 + a t)^3 - 1) / (3 a) + a / 2``."""
+    u = x - 0.5 * a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        exact = (np.cbrt(1.0 + 3.0 * a * u) - 1.0) / a
+    # For |a| < 1e-8 the closed form cancels; its expansion u - a u^2 + O(a^2) is exact to
+    # rounding there.
+    return np.where(np.abs(a) < 1e-8, u - a * u * u, exact)
+
+
+def mean_arrays(
+    x: FloatArray, valid: np.ndarray, confidence: float, method: MeanMethod = "t"
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Means with standard errors and intervals, vectorised over leading axes and a mask.
+
+    The one implementation behind :func:`mean_estimate` and the design layer's robust cost.
+
+    Parameters
+    ----------
+    x : ndarray, shape (..., N, k)
+        Samples along axis -2, ``k`` components.
+    valid : ndarray of bool, shape (..., N)
+        Rows to use; the others may hold anything, NaN included.
+    confidence : float
+        Level of the intervals, in (0, 1) (not checked here).
+    method : {"t", "hall"}
+        Student t interval, or Hall's skewness-corrected t interval (see
+        :func:`mean_estimate`).
+
+    Returns
+    -------
+    mean, stderr, ci_low, ci_high : ndarray, shape (..., k)
+        NaN where fewer than 1 (mean) or 2 (the others) rows are valid.
+    """
+    n, mean, d = _masked_moments(x, valid)
+    nn = n[..., None].astype(float)
+    nm1 = np.maximum(nn - 1.0, 1.0)
+    s2 = (d * d).sum(axis=-2) / nm1
+    se = np.sqrt(s2 / np.maximum(nn, 1.0))
+    q = stats.t.ppf(0.5 + 0.5 * confidence, np.maximum(nn - 1.0, 1.0))
+    if method == "t":
+        lo, hi = mean - q * se, mean + q * se
+    else:
+        # Sample skewness m_3 / s^3 (0 for a sample of equal values, whose interval is a point).
+        m3 = (d**3).sum(axis=-2) / np.maximum(nn, 1.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            skew = np.where(s2 > 0.0, m3 / np.sqrt(s2) ** 3, 0.0)
+        a = skew / (3.0 * np.sqrt(np.maximum(nn, 1.0)))
+        lo = mean - se * _hall_inverse(a, q)
+        hi = mean - se * _hall_inverse(a, -q)
+    none = (n < 1)[..., None]
+    few = (n < 2)[..., None]
+    nan = np.nan
+    return (
+        np.where(none, nan, mean),
+        np.where(few, nan, se),
+        np.where(few, nan, lo),
+        np.where(few, nan, hi),
+    )
+
+
+def _trimmed_mean(x: FloatArray, valid: np.ndarray, n: IntArray) -> FloatArray:
+    """Bonett's trimmed mean of each column: ``floor(p n)`` rows cut at each end,
+    ``p = 1 / (2 sqrt(n - 4))`` (n >= 5; the plain mean below), over the valid rows."""
+    srt = np.sort(np.where(valid[..., None], x, np.inf), axis=-2)
+    finite = np.where(np.isfinite(srt), srt, 0.0)
+    zero = np.zeros((*finite.shape[:-2], 1, *finite.shape[-1:]))
+    cs = np.concatenate([zero, np.cumsum(finite, axis=-2)], axis=-2)
+    nf = n.astype(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = np.where(n >= 5, 0.5 / np.sqrt(np.maximum(nf - 4.0, 1.0)), 0.0)
+    k = np.floor(p * nf).astype(np.int64)
+    hi_idx = (n - k)[..., None, None]
+    lo_idx = k[..., None, None]
+    shape = (*cs.shape[:-2], 1, *cs.shape[-1:])
+    top = np.take_along_axis(cs, np.broadcast_to(hi_idx, shape), axis=-2)[..., 0, :]
+    bottom = np.take_along_axis(cs, np.broadcast_to(lo_idx, shape), axis=-2)[..., 0, :]
+    return (top - bottom) / np.maximum(n - 2 * k, 1)[..., None]
+
+
+def variance_arrays(
+    x: FloatArray, valid: np.ndarray, confidence: float, method: VarianceMethod = "bonett"
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Unbiased variances with standard errors and intervals, vectorised over a mask.
+
+    The one implementation behind :func:`variance_estimate`, :func:`covariance_estimate`'s
+    diagonal and the design layer's ``var_G``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (..., N, k)
+        Samples along axis -2, ``k`` components.
+    valid : ndarray of bool, shape (..., N)
+        Rows to use; the others may hold anything, NaN included.
+    confidence : float
+        Level of the intervals, in (0, 1) (not checked here).
+    method : {"bonett", "chi2"}
+        See :func:`variance_estimate`.
+
+    Returns
+    -------
+    var, stderr, ci_low, ci_high : ndarray, shape (..., k)
+        NaN where fewer than 2 rows are valid.
+    """
+    n, _, d = _masked_moments(x, valid)
+    nn = n[..., None].astype(float)
+    nm1 = np.maximum(nn - 1.0, 1.0)
+    ss = (d * d).sum(axis=-2)
+    s2 = ss / nm1
+    a2 = 0.5 * (1.0 - confidence)
+    # Normal theory: (n - 1) s^2 / sigma^2 ~ chi^2_{n-1}, exactly.
+    chi_lo = ss / stats.chi2.ppf(1.0 - a2, nm1)
+    chi_hi = ss / stats.chi2.ppf(a2, nm1)
+    chi_se = s2 * np.sqrt(2.0 / nm1)
+    if method == "chi2":
+        lo, hi, se = chi_lo, chi_hi, chi_se
+    else:
+        z = _z(confidence)
+        m = _trimmed_mean(x, valid, n)
+        e4 = np.where(valid[..., None], x - m[..., None, :], 0.0) ** 4
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # Bonett's kurtosis n sum (x - m)^4 / (sum (x - xbar)^2)^2 >= 1 (Cauchy-Schwarz);
+            # a sample of equal values has no spread to scale: 3, the normal value.
+            kurt = np.where(ss > 0.0, nn * e4.sum(axis=-2) / (ss * ss), 3.0)
+        c = nn / np.maximum(nn - z, 1e-300)
+        se_log = c * np.sqrt(np.maximum(kurt - (nn - 3.0) / np.maximum(nn, 1.0), 0.0) / nm1)
+        with np.errstate(divide="ignore"):
+            centre = np.log(c * s2)
+        b_lo = np.exp(centre - z * se_log)
+        b_hi = np.exp(centre + z * se_log)
+        b_se = s2 * np.sqrt(np.maximum(kurt - (nn - 3.0) / nm1, 0.0) / np.maximum(nn, 1.0))
+        # Bonett's trimmed mean needs n > 4, and c = n / (n - z) is only sensible for n
+        # clearly above z: below, the normal-theory interval.
+        use = (nn >= 5.0) & (nn > z + 1.0)
+        lo = np.where(use, b_lo, chi_lo)
+        hi = np.where(use, b_hi, chi_hi)
+        se = np.where(use, b_se, chi_se)
+        zero = ss == 0.0
+        lo, hi = np.where(zero, 0.0, lo), np.where(zero, 0.0, hi)
+    few = (n < 2)[..., None]
+    nan = np.nan
+    return (
+        np.where(few, nan, s2),
+        np.where(few, nan, se),
+        np.where(few, nan, lo),
+        np.where(few, nan, hi),
+    )
+
+
+def _estimate_on_rows(
+    core: Any, x: ArrayLike, confidence: float, method: str
+) -> Estimate:
+    a = _samples(x, 2)
+    n = a.shape[0]
+    flat = a.reshape(n, -1)
+    parts = core(flat, np.ones(n, dtype=bool), confidence, method)
+    shape = a.shape[1:]
+    return Estimate(*(_scalar(p.reshape(shape)) for p in parts), n, confidence)
+
+
+def mean_estimate(x: ArrayLike, confidence: float = 0.95, *, method: MeanMethod = "t") -> Estimate:
+    """Sample mean with its standard error and a Student t (or skewness-corrected) interval.
 
     Parameters
     ----------
@@ -138,43 +327,63 @@ def mean_estimate(x: ArrayLike, confidence: float = 0.95) -> Estimate:
         ``n >= 2`` independent samples (finite); trailing axes are separate components.
     confidence : float, optional
         Level of the interval, in (0, 1).
+    method : {"t", "hall"}, optional
+        "t": the interval ``value -/+ t_{n-1} stderr``. "hall": Hall's skewness-corrected
+        t interval, for skewed samples (a robust cost's ``Y = ||G - g*||^2``).
 
     Returns
     -------
     Estimate
-        ``value`` the mean, ``stderr = s / sqrt(n)`` (``s`` the sample standard deviation),
-        and the interval ``value -/+ t_{n-1} stderr``; shapes those of one sample.
+        ``value`` the mean, ``stderr = s / sqrt(n)`` (``s`` the sample standard deviation,
+        divisor ``n - 1``) whatever the method, and the interval; shapes those of one sample.
 
     Notes
     -----
     By the central limit theorem the mean of ``n`` samples of a second-order random variable
-    is asymptotically normal with variance ``sigma^2 / n``. The interval uses the quantile
+    is asymptotically normal with variance ``sigma^2 / n``. The "t" interval uses the quantile
     ``t_{n-1}((1 + confidence) / 2)`` of Student's law, exact for normal samples at any
-    ``n`` and equal to the normal quantile as ``n`` grows (within 0.1 % for n > 1000): one
-    rule serves small and large ``n`` alike, with no switch between them.
+    ``n`` and equal to the normal quantile as ``n`` grows (within 0.1 % for n > 1000).
+
+    For a skewed law the studentised mean ``T = (xbar - mu) / stderr`` is itself skewed
+    (its Edgeworth expansion has a term in ``gamma / sqrt(n)``, ``gamma`` the skewness),
+    and the t interval misses mostly on one side: for exponential samples it covers 0.92
+    at n = 16 instead of 0.95. Hall's transformation [2]_ removes that term:
+    ``g(T) = T + a T^2 + a^2 T^3 / 3 + a / 2`` with ``a = gamma_hat / (3 sqrt(n))``
+    (``gamma_hat = m_3 / s^3``) is monotone with a closed-form inverse,
+    ``g^{-1}(x) = ((1 + 3 a (x - a / 2))^{1/3} - 1) / a``, and the interval is
+    ``[xbar - stderr g^{-1}(t_q), xbar - stderr g^{-1}(-t_q)]`` (Student's quantile, as
+    Zhou & Dinh [3]_ recommend for small n). It reduces to the t interval when
+    ``gamma_hat = 0``. Measured by benchmarks/bench_coverage.py: within 1.5 points of 0.95
+    at n = 16, 50, 200 for normal, Gamma, lognormal and robust-cost samples, where the t
+    interval covers 0.92-0.93 at n = 16 under skew.
 
     References
     ----------
     .. [1] R. Y. Rubinstein, D. P. Kroese, *Simulation and the Monte Carlo Method*, 3rd ed.,
        Wiley, 2016, sec. 4.2.
+    .. [2] P. Hall, "On the removal of skewness by transformation", *J. R. Statist. Soc. B*
+       54 (1992) 221-228.
+    .. [3] X.-H. Zhou, P. Dinh, "Nonparametric confidence intervals for the one- and
+       two-sample problems", *Biostatistics* 6 (2005) 187-200.
 
     Examples
     --------
     >>> e = mean_estimate([1.0, 2.0, 3.0, 4.0])
     >>> e.value, round(e.stderr, 4), e.n
     (2.5, 0.6455, 4)
+    >>> h = mean_estimate([1.0, 1.0, 1.0, 2.0, 5.0], method="hall")
+    >>> bool(h.ci_high - h.value > h.value - h.ci_low)  # longer on the skewed side
+    True
     """
     c = _check_confidence(confidence)
-    a = _samples(x, 2)
-    n = a.shape[0]
-    m = a.mean(axis=0)
-    se = a.std(axis=0, ddof=1) / math.sqrt(n)
-    t = float(stats.t.ppf(0.5 + 0.5 * c, df=n - 1))
-    return Estimate(_scalar(m), _scalar(se), _scalar(m - t * se), _scalar(m + t * se), n, c)
+    m = _check_method("method", method, _MEAN_METHODS)
+    return _estimate_on_rows(mean_arrays, x, c, m)
 
 
-def variance_estimate(x: ArrayLike, confidence: float = 0.95) -> Estimate:
-    """Unbiased sample variance with its asymptotic standard error and normal interval.
+def variance_estimate(
+    x: ArrayLike, confidence: float = 0.95, *, method: VarianceMethod = "bonett"
+) -> Estimate:
+    """Unbiased sample variance with its standard error and a log-scale (Bonett) interval.
 
     Parameters
     ----------
@@ -182,46 +391,67 @@ def variance_estimate(x: ArrayLike, confidence: float = 0.95) -> Estimate:
         ``n >= 2`` independent samples (finite); trailing axes are separate components.
     confidence : float, optional
         Level of the interval, in (0, 1).
+    method : {"bonett", "chi2"}, optional
+        "bonett" (default): Bonett's interval, which holds its level for near-normal samples
+        and degrades gracefully under skew. "chi2": the normal-theory interval, exact for
+        normal samples only.
 
     Returns
     -------
     Estimate
-        ``value = s^2`` (divisor ``n - 1``), its standard error, and the interval
-        ``s^2 -/+ z stderr`` with the lower bound clipped at 0.
+        ``value = s^2`` (divisor ``n - 1``), its standard error and the interval (both
+        bounds >= 0, asymmetric about ``s^2`` like the law of ``s^2``).
 
     Notes
     -----
-    The variance of the unbiased sample variance of ``n`` independent samples is exactly
+    The variance of the unbiased sample variance of ``n`` independent samples is exactly [1]_
 
-    .. math:: \\operatorname{Var}(s^2) = \\frac{1}{n}\\Big(\\mu_4 - \\frac{n-3}{n-1}\\sigma^4\\Big),
+    .. math:: \\operatorname{Var}(s^2) = \\frac{\\sigma^4}{n}\\Big(\\kappa - \\frac{n-3}{n-1}\\Big),
 
-    with ``mu_4`` the fourth central moment [1]_. The standard error plugs in the sample
-    moments ``m_4 = mean((x - xbar)^4)`` and ``s^4``; the interval takes ``s^2`` as normal
-    (its law tends to it by the central limit theorem), which is fair for laws with moderate
-    kurtosis and a few hundred samples, and optimistic for heavy tails.
+    ``kappa = mu_4 / sigma^4`` the kurtosis. ``stderr`` is its square root with ``s^2`` for
+    ``sigma^2`` and, by "bonett", Bonett's kurtosis estimate below; by "chi2", the normal
+    value ``kappa = 3``, i.e. ``s^2 sqrt(2 / (n - 1))``.
+
+    "chi2": ``(n - 1) s^2 / sigma^2 ~ chi^2_{n-1}`` for normal samples gives the exact
+    interval ``[(n-1) s^2 / chi^2_{n-1}(1 - alpha/2), (n-1) s^2 / chi^2_{n-1}(alpha/2)]``;
+    under excess kurtosis it undercovers at every n (0.86 for Gamma(4) samples at n = 200).
+
+    "bonett" [2]_: on the log scale, where the law of ``s^2`` is nearly symmetric,
+
+    .. math:: \\exp\\Big(\\ln(c\\, s^2) \\mp z\\, c \\sqrt{\\frac{\\hat\\kappa - (n-3)/n}{n-1}}\\Big),
+              \\quad c = \\frac{n}{n - z},
+              \\quad \\hat\\kappa = \\frac{n \\sum_i (x_i - m)^4}{\\big(\\sum_i (x_i - \\bar x)^2\\big)^2},
+
+    ``m`` the mean trimmed by ``floor(n / (2 sqrt(n - 4)))`` samples at each end (the
+    trimming and ``c`` correct the small-sample bias of the kurtosis estimate and of the
+    log). The former symmetric interval ``s^2 -/+ z stderr`` covered 0.83 at n = 16 for
+    normal samples; measured by benchmarks/bench_coverage.py, Bonett's covers 0.94-0.95 at
+    n = 16, 50 and 200 for normal samples, 0.93-0.94 for Gamma(4) and 0.89-0.91 for
+    lognormal(0, 0.5) (the chi-square interval: 0.89 and 0.70-0.80). It is conservative for
+    n < 10 (0.99 at n = 5). Below n = 5 (no trimming rule) or for ``n <= z + 1`` the
+    normal-theory interval is used.
 
     References
     ----------
     .. [1] A. M. Mood, F. A. Graybill, D. C. Boes, *Introduction to the Theory of
        Statistics*, 3rd ed., McGraw-Hill, 1974, ch. VI, thm. 2.
+    .. [2] D. G. Bonett, "Approximate confidence interval for standard deviation of
+       nonnormal distributions", *Computational Statistics & Data Analysis* 50 (2006)
+       775-782.
 
     Examples
     --------
     >>> e = variance_estimate([1.0, 2.0, 3.0, 4.0])
     >>> round(e.value, 4), e.n
     (1.6667, 4)
+    >>> x = np.random.default_rng(0).normal(0.0, 2.0, size=50)
+    >>> b, c = variance_estimate(x), variance_estimate(x, method="chi2")
+    >>> bool(b.ci_low < 4.0 < b.ci_high and c.ci_low < 4.0 < c.ci_high)
+    True
     """
     c = _check_confidence(confidence)
-    a = _samples(x, 2)
-    n = a.shape[0]
-    d = a - a.mean(axis=0)
-    s2 = (d * d).sum(axis=0) / (n - 1)
-    m4 = (d**4).mean(axis=0)
-    var_s2 = (m4 - (n - 3) / (n - 1) * s2 * s2) / n
-    se = np.sqrt(np.maximum(var_s2, 0.0))
-    z = _z(c)
-    lo = np.maximum(s2 - z * se, 0.0)
-    return Estimate(_scalar(s2), _scalar(se), _scalar(lo), _scalar(s2 + z * se), n, c)
+    m = _check_method("method", method, _VARIANCE_METHODS)
+    return _estimate_on_rows(variance_arrays, x, c, m)
 
 
 def covariance_estimate(x: ArrayLike, confidence: float = 0.95) -> Estimate:
@@ -238,9 +468,9 @@ def covariance_estimate(x: ArrayLike, confidence: float = 0.95) -> Estimate:
     Returns
     -------
     Estimate
-        ``value`` the covariance matrix, shape (p, p) (divisor ``n - 1``), and for each entry
-        its standard error and a normal interval (diagonal lower bounds clipped at 0; the
-        diagonal equals :func:`variance_estimate`).
+        ``value`` the covariance matrix, shape (p, p) (divisor ``n - 1``), and for each
+        off-diagonal entry its standard error and a normal interval; the diagonal (the
+        variances) is :func:`variance_estimate`'s, standard error and interval alike.
 
     Notes
     -----
@@ -250,8 +480,8 @@ def covariance_estimate(x: ArrayLike, confidence: float = 0.95) -> Estimate:
     .. math:: \\operatorname{Var}(s_{jk}) = \\frac{\\mu_{22} - \\sigma_{jk}^2}{n}
               + \\frac{\\sigma_{jj}\\sigma_{kk} + \\sigma_{jk}^2}{n(n-1)},
 
-    estimated by plugging in the sample moments; for ``j = k`` it is the formula of
-    :func:`variance_estimate`.
+    estimated by plugging in the sample moments; the interval takes ``s_jk`` as normal, fair
+    for a few hundred samples of a law with moderate kurtosis.
 
     References
     ----------
@@ -277,8 +507,13 @@ def covariance_estimate(x: ArrayLike, confidence: float = 0.95) -> Estimate:
     se = np.sqrt(np.maximum(var_s, 0.0))
     z = _z(c)
     lo = s - z * se
-    np.fill_diagonal(lo, np.maximum(np.diag(lo), 0.0))
-    return Estimate(s, se, lo, s + z * se, n, c)
+    hi = s + z * se
+    # The diagonal is a variance: its interval is variance_estimate's (Bonett's), not the
+    # symmetric normal one, which undercovers there.
+    _, v_se, v_lo, v_hi = variance_arrays(a, np.ones(n, dtype=bool), c)
+    diag = np.diag_indices(s.shape[0])
+    se[diag], lo[diag], hi[diag] = v_se, v_lo, v_hi
+    return Estimate(s, se, lo, hi, n, c)
 
 
 def quantile_estimate(x: ArrayLike, q: ArrayLike, confidence: float = 0.95) -> Estimate:
