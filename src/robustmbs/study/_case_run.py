@@ -1,0 +1,496 @@
+"""The study of any case, end to end: from a :class:`Case` to a results directory.
+
+The stages, each a function of the case (and each Monte Carlo stage stored under
+``OUT/samples/`` so that a killed run resumes with the same numbers):
+
+1. :func:`calibrate` the speed when the case asks for it (the nominal model at d_init);
+2. :meth:`CaseSession.bank`: the samples linearised once per level (an affine case) or their
+   validity checked (the general route re-linearises per design);
+3. the cost map over the box (every pair of variables for n_d = 2; a full factorial for
+   n_d = 1 or 3+, shown as slices through its best point) and the optimum;
+4. the statistics at d_init and d_opt with intervals, and the convergence of D;
+5. the time-domain verification (the paper's method) at both designs;
+6. the robustness of the optimum to the uncertainty level;
+7. ``summary.json``, ``study.nc``, ``table1.md``/``.csv``, the figures and the report.
+
+Names in every output come from the case (design variables, performance components).
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import json
+import math
+import platform
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy
+import scipy.optimize as sopt
+import xarray as xr
+
+import robustmbs
+from robustmbs import design as rd
+from robustmbs.comfort import periodogram
+from robustmbs.errors import InputError
+from robustmbs.stochastic import make_executor, run_monte_carlo
+from robustmbs.study._case import Case, build_case
+from robustmbs.study._case_config import CaseConfig
+from robustmbs.study._case_frequency import CaseBank, CaseLinearisation, CaseProblem, field_names
+from robustmbs.study._case_time import CaseTimeDomain, excitation_signals, time_method, time_record
+from robustmbs.study._paper import PAPER
+from robustmbs.study._run import StudyResult, _convergence, _jsonable, _n_workers, _NullStudyProgress, _Stage
+
+__all__ = ["CaseSession", "calibrate", "run_case"]
+
+#: Most designs of a full-factorial cost map with three or more variables.
+_MAX_MAP_DESIGNS = 729
+
+
+def _speed_needed(case: Case) -> bool:
+    return case.excitation.kind == "iso8608"
+
+
+def _nominal_bank(case: Case) -> CaseBank:
+    from robustmbs.study._case import sample_parameters
+    from robustmbs.study._case_frequency import linear_arrays
+
+    params, mult = sample_parameters(case, [0], 0.0)
+    arrays = linear_arrays(case, params, mult, case.d_init, slopes=case.affine)
+    return CaseBank(arrays, np.ones(1, bool), tuple(case.d_init), np.arange(1))
+
+
+def calibrate(case: Case) -> tuple[float | None, dict[str, Any]]:
+    """The speed [m/s] of an ISO road, given or calibrated, and how (for summary.json).
+
+    With ``excitation.speed = "calibrate"``: Brent's method in ``calibration.bracket`` on the
+    speed at which the nominal model (every uncertain parameter at its mean) at d_init, by
+    the frequency path, has the calibration component equal to its target.
+    """
+    e = case.config.excitation
+    if not _speed_needed(case):
+        return None, {"method": "no speed (a PSD excitation)", "result": None}
+    if e.speed != "calibrate":
+        return float(e.speed), {"method": "given in the case file", "result": float(e.speed)}
+    cal = e.calibration
+    k = case.performance_names.index(cal.component)
+    bank = _nominal_bank(case)
+
+    def value(v: float) -> np.ndarray:
+        prob = CaseProblem(case, speed=v, bank=lambda level: bank, n_samples=1)
+        return prob.performance(case.d_init, 0.0)[0][0]
+
+    def gap(v: float) -> float:
+        return float(value(v)[k]) - cal.target
+
+    lo, hi = cal.bracket
+    g_lo, g_hi = gap(lo), gap(hi)
+    if not g_lo * g_hi <= 0:
+        raise InputError(
+            f"`excitation.calibration.bracket` = ({lo}, {hi}) m/s must bracket the speed at which the nominal "
+            f"{cal.component} = {cal.target}; there it is {g_lo + cal.target:.4g} and {g_hi + cal.target:.4g}")
+    v = float(sopt.brentq(gap, lo, hi, xtol=1e-6, rtol=1e-10))
+    return v, {
+        "method": f"brentq on V so that {cal.component} of the nominal model (mean parameters) at d_init, "
+        "frequency path (linearised about the static equilibrium), equals the target",
+        "quantity": cal.component, "target": cal.target, "bracket": [lo, hi], "result": v,
+        "nominal_G": value(v).tolist(),
+    }
+
+
+class CaseSession:
+    """An executor and the linearised samples of each level, read through the Monte Carlo
+    driver and its store (``samples_dir/linear_level<level>``), shared by the stages."""
+
+    def __init__(self, case: Case, samples_dir: Path | None, *, progress: Any = None):
+        cfg = case.config
+        self.case, self.samples_dir, self.progress = case, samples_dir, progress
+        self.executor = make_executor(cfg.execution.executor, workers=cfg.execution.workers,
+                                      scheduler=cfg.execution.scheduler)
+        self.workers = _n_workers(self.executor)
+        # everything a sample's result depends on: the whole case but the budget and execution
+        data = cfg.model_dump()
+        self.common_meta = {"case": json.dumps({k: v for k, v in data.items() if k not in ("budget", "execution",
+                                                                                            "name")},
+                                               sort_keys=True, default=str),
+                            "seed": cfg.seed}
+        self._banks: dict[float, CaseBank] = {}
+
+    def block_size(self, n: int) -> int:
+        return max(1, min(self.case.config.budget.block_size, math.ceil(n / self.workers)))
+
+    def bank(self, level: float) -> CaseBank:
+        lv = float(level)
+        if lv not in self._banks:
+            b, case = self.case.config.budget, self.case
+            n = b.robustness_samples
+            if lv == float(case.config.uncertainty.level):
+                n = max(n, b.map_samples, b.table_samples)
+            d_ref = tuple(float(x) for x in case.d_init)
+            bs = self.block_size(n)
+            base = None if case.base_dir is None else str(case.base_dir)
+            res = run_monte_carlo(
+                CaseLinearisation(case.config, base, lv, d_ref), n_samples=n, seed=case.config.seed,
+                block_size=bs, executor=self.executor,
+                store=None if self.samples_dir is None else self.samples_dir / f"linear_level{lv:g}",
+                resume=True, progress=self.progress,
+                metadata={**self.common_meta, "stage": "linearisation", "level": lv, "d_ref": list(d_ref),
+                          "block_size": bs},
+            )
+            arrays = {k: np.asarray(res.outputs[k].values) for k in field_names(case)}
+            self._banks[lv] = CaseBank(arrays, res.status == 0, d_ref, np.arange(n))
+        return self._banks[lv]
+
+    def close(self) -> None:
+        self.executor.close()
+
+
+def _grids(case: Case, n_grid: int) -> list[np.ndarray]:
+    n = n_grid if case.n_d <= 2 else max(2, min(n_grid, math.floor(_MAX_MAP_DESIGNS ** (1 / case.n_d))))
+    return [np.linspace(v.lower, v.upper, n) for v in case.variables]
+
+
+def _method(case: Case) -> str:
+    m = case.config.design.method
+    if m != "auto":
+        return m
+    return "nested" if case.n_d == 2 and case.affine else "Nelder-Mead"
+
+
+def _stats(c: rd.CostEstimate, solver: str, scale: np.ndarray) -> dict[str, Any]:
+    """One column of the statistics table, G in the components' own units."""
+    return {
+        "n_samples": int(c.n_total), "n_failed": int(c.n_failed),
+        "mean_G": (np.asarray(c.mean_G.value) / scale).tolist(),
+        "mean_G_ci": (np.stack([c.mean_G.ci_low, c.mean_G.ci_high], -1) / scale[:, None]).tolist(),
+        "var_G": (np.asarray(c.var_G.value) / scale**2).tolist(),
+        "var_G_ci": (np.stack([c.var_G.ci_low, c.var_G.ci_high], -1) / scale[:, None] ** 2).tolist(),
+        "D": float(c.value), "D_ci": [float(c.ci_low), float(c.ci_high)],
+        "variance_part": float(c.variance_part), "bias2": float(c.bias2), "solver": solver,
+    }
+
+
+def run_case(config: CaseConfig | Case, *, out: str | Path = "robustmbs-results", resume: bool = False,
+             progress: Any = None, report: bool = True, base_dir: str | Path | None = None) -> StudyResult:
+    """Run the study of a case and write the results directory.
+
+    Parameters
+    ----------
+    config : CaseConfig or Case
+        The case (:func:`robustmbs.study.load_case_config`, or built by :func:`build_case`).
+    out : str or pathlib.Path
+        Results directory (created); ``samples/`` holds the Monte Carlo stores.
+    resume : bool
+        Reuse the samples stored under ``out/samples`` (the same case: checked) and compute
+        only the missing ones; the numbers are identical to an uninterrupted run.
+    progress : object, optional
+        ``stage(name)``, ``start(total)``, ``advance(n)``, ``finish()``.
+    report : bool
+        Also draw the figures and write ``report.html``.
+    base_dir : str or pathlib.Path, optional
+        The case file's folder (a factory module next to it), when ``config`` is a CaseConfig.
+
+    Returns
+    -------
+    StudyResult
+    """
+    case = config if isinstance(config, Case) else build_case(config, base_dir) if isinstance(
+        config, CaseConfig) else None
+    if case is None:
+        raise InputError(f"`config` must be a CaseConfig or a Case, got {type(config).__name__}")
+    for name, flag in (("resume", resume), ("report", report)):
+        if not isinstance(flag, bool):
+            raise InputError(f"`{name}` must be True or False, got {flag!r}")
+    cfg, b = case.config, case.config.budget
+    rec = time_record(cfg)
+    if rec.transient + 1.0 > rec.duration:
+        raise InputError(f"the time path's transient ({rec.transient} s) must leave at least 1 s of its "
+                         f"duration ({rec.duration} s): `budget.time_transient` / `time.transient`")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    samples_dir = out / "samples"
+    if not resume and samples_dir.exists():
+        # only the stores this study writes (a user's own files in samples/ stay)
+        for sub in samples_dir.iterdir():
+            if sub.is_dir() and (sub.name.startswith("linear_level") or sub.name == "time_domain"):
+                shutil.rmtree(sub)
+    samples_dir.mkdir(exist_ok=True)
+    prog = progress if progress is not None else _NullStudyProgress()
+    timings: dict[str, float] = {}
+    t_start = time.perf_counter()
+    level = float(cfg.uncertainty.level)
+    target = case.target
+    scale = case.scale
+    box = rd.Box(case.lower, case.upper, names=case.design_names)
+    d_init = case.d_init
+    method = _method(case)
+    session = CaseSession(case, samples_dir, progress=prog)
+    workers = session.workers
+    lines = 2 if method == "nested" else 0
+
+    def problem(n: int, lines: int = 0) -> CaseProblem:
+        return CaseProblem(case, speed=speed, bank=session.bank, n_samples=n, threads=workers, lines=lines,
+                           scaled=True)
+
+    try:
+        with _Stage("calibration", timings, prog):
+            speed, calibration = calibrate(case)
+        with _Stage("linearisation", timings, prog):
+            session.bank(level)
+        p_map = problem(b.map_samples, lines)
+        with _Stage("cost_map", timings, prog):
+            cmap = rd.cost_map(p_map.performance, box, target=target, grids=_grids(case, b.map_grid), level=level,
+                               performance_batch=functools.partial(p_map.performance_batch, rank_update=True),
+                               batch_size=None, progress=prog)
+        with _Stage("optimisation", timings, prog):
+            opt = rd.optimize(p_map.performance, box, target=target, cost_map=cmap, method=method, level=level,
+                              performance_batch=p_map.performance_batch, maxfev=b.maxfev, xtol=cfg.design.xtol,
+                              progress=prog)
+        d_opt = np.asarray(opt.d_opt, float)
+        p_tab = problem(b.table_samples)
+        with _Stage("table", timings, prog):
+            G_tab, ok_tab = p_tab.performance_batch(np.stack([d_init, d_opt]), level)
+            c_init = rd.robust_cost(G_tab[0], target, ok=ok_tab[0])
+            c_opt = rd.robust_cost(G_tab[1], target, ok=ok_tab[1])
+            conv_init = _convergence(G_tab[0], target)
+            conv_opt = _convergence(G_tab[1], target)
+        with _Stage("time_domain", timings, prog):
+            base = None if case.base_dir is None else str(case.base_dir)
+            td = CaseTimeDomain(cfg, base, (tuple(d_init), tuple(d_opt)), speed, level)
+            bs = max(1, min(b.block_size, math.ceil(b.time_samples / workers)))
+            tres = run_monte_carlo(
+                td, n_samples=b.time_samples, seed=cfg.seed, block_size=bs, executor=session.executor,
+                store=samples_dir / "time_domain", resume=True, progress=prog,
+                metadata={**session.common_meta, "stage": "time_domain", "level": level,
+                          "designs": [d_init.tolist(), d_opt.tolist()], "speed": speed, "record": rec.__dict__,
+                          "method": time_method(cfg), "block_size": bs},
+            )
+            G_time = np.asarray(tres.outputs["G"].values) * scale  # (n, 2 designs, n_g), scaled
+            ok_time = tres.status == 0
+            ct_init = rd.robust_cost(G_time[:, 0], target, ok=ok_time)
+            ct_opt = rd.robust_cost(G_time[:, 1], target, ok=ok_time)
+            acc_f = td.frequencies()
+            psd_time = np.asarray(tres.outputs["psd"].values)[ok_time]
+        with _Stage("psd", timings, prog):
+            p_psd = problem(min(b.time_samples, b.table_samples))
+            psd_freq = p_psd.psd(np.stack([d_init, d_opt]), level, f=np.maximum(acc_f, 1e-9))
+            psd_freq_mean = np.nanmean(psd_freq[:, ok_time[: psd_freq.shape[1]]], axis=1)
+            excitation = _excitation_realisation(case, speed)
+        with _Stage("robustness", timings, prog):
+            levels = tuple(float(x) for x in b.robustness_levels)
+            p_rob = problem(b.robustness_samples, lines)
+            rob = rd.robustness(
+                p_rob.performance, box, target=target, levels=levels, reference_level=level,
+                grids=_grids(case, b.robustness_grid), method=method,
+                performance_batch=functools.partial(p_rob.performance_batch, rank_update=True),
+                maxfev=b.robustness_maxfev, xtol=cfg.design.xtol, progress=prog,
+            )
+    finally:
+        session.close()
+
+    G_freq_same = G_tab[:, : b.time_samples] if b.time_samples <= b.table_samples else None
+    agreement = None
+    if G_freq_same is not None:
+        both = ok_time & np.all(np.isfinite(G_freq_same), axis=(0, 2))
+        rel = G_time.transpose(1, 0, 2)[:, both] / G_freq_same[:, both] - 1.0
+        agreement = {
+            "samples": int(both.sum()),
+            "mean_relative_difference": np.mean(rel, axis=1).tolist() if both.any() else None,
+            "max_abs_relative_difference": np.max(np.abs(rel), axis=1).tolist() if both.any() else None,
+            "note": "time path (nonlinear, periodogram) / frequency path (linearised, exact PSD) - 1, "
+            "per design [init, opt] and component, on the same samples",
+        }
+    timings["total"] = time.perf_counter() - t_start
+    summary = {
+        "name": cfg.name,
+        "case": case.describe(),
+        "design_names": list(case.design_names),
+        "performance_names": list(case.performance_names),
+        "V": speed,
+        "V_calibration": calibration,
+        "d_init": d_init.tolist(),
+        "d_opt": d_opt.tolist(),
+        "target": [o.target for o in case.outputs],
+        "weights": [o.weight for o in case.outputs],
+        "level": level,
+        "init": _stats(c_init, "frequency", scale),
+        "opt": _stats(c_opt, "frequency", scale),
+        "init_time": _stats(ct_init, "nonlinear", scale),
+        "opt_time": _stats(ct_opt, "nonlinear", scale),
+        "time_vs_frequency": agreement,
+        "optimisation": {
+            "method": opt.method, "success": opt.success, "message": opt.message, "nfev": opt.nfev,
+            "nfev_neighbours": opt.nfev_neighbours, "x0": np.asarray(opt.x0).tolist(),
+            "is_local_minimum": opt.is_local_minimum, "neighbour_step": opt.neighbour_step,
+            "map_best": None if cmap.best_point is None else np.asarray(cmap.best_point).tolist(),
+            "route": "affine (rank updates)" if case.affine else "general (re-linearised per design)",
+        },
+        "distinguishable": bool(opt.distinguishable),
+        "budget": {**b.model_dump(), "time_record": rec.__dict__, "time_method": time_method(cfg),
+                   "frequency_points": int(p_map.f.size), "executor": cfg.execution.executor, "workers": workers},
+        "seed": cfg.seed,
+        "timings_s": timings,
+        "robustness": {
+            "levels": np.asarray(rob.levels).tolist(), "reference_level": rob.reference_level,
+            "d_opt": np.asarray(rob.d_opt).tolist(), "D_opt": np.asarray(rob.D_opt).tolist(),
+            "D_opt_ci": np.stack([rob.D_opt_ci_low, rob.D_opt_ci_high], -1).tolist(),
+            "d_ref": np.asarray(rob.d_ref).tolist(), "D_ref": np.asarray(rob.D_ref).tolist(),
+            "D_ref_ci": np.stack([rob.D_ref_ci_low, rob.D_ref_ci_high], -1).tolist(),
+            "regret": [float(r.value) for r in rob.regret], "n_samples": b.robustness_samples,
+            "grid": b.robustness_grid,
+        },
+        "versions": {"robustmbs": robustmbs.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
+                     "xarray": xr.__version__, "python": platform.python_version()},
+        "config": cfg.model_dump(),
+    }
+    if cfg.model.factory == "reference_vehicle" and case.performance_names == ("G1", "G2"):
+        summary["paper"] = PAPER  # the paper's application: its numbers to compare with
+    summary = _jsonable(summary)
+    ds = _dataset(case, summary, excitation, acc_f, psd_time, psd_freq_mean, cmap, G_tab / scale,
+                  G_time / scale, ok_time, conv_init, conv_opt, rob)
+    _write(out, summary, ds)
+    if report:
+        from robustmbs.study._run import _extras
+
+        _extras(out)
+    return StudyResult(out=out, summary=summary, dataset=ds, design=opt, cost_map=cmap, robustness=rob,
+                       timings_s=timings)
+
+
+def _excitation_realisation(case: Case, speed: float | None) -> dict[str, np.ndarray]:
+    """Sample 0's first excited input, its periodogram and its target PSD."""
+    rec = time_record(case.config)
+    u = excitation_signals(case, speed, rec, [0])[0]
+    k = next(i for i, t in enumerate(case.excitation.track) if t >= 0)
+    z = u[k]
+    spec = periodogram(z, 1.0 / rec.dt, transient=rec.transient)
+    ex = case.excitation
+    if ex.kind == "iso8608":
+        hi = ex.road.frequency_band(speed)[1] * 1.5
+        keep = (spec.f > 0) & (spec.f <= hi)
+        target = ex.road.psd_temporal(spec.f[keep], speed)
+    else:
+        keep = (spec.f > 0) & (spec.f <= ex.f[-1] * 1.5)
+        target = np.interp(spec.f[keep], ex.f, ex.psd[ex.track[k]], left=0.0, right=0.0)
+    return {"t": np.arange(z.size) * rec.dt, "z": z, "f": spec.f[keep], "psd": spec.S[keep], "target": target,
+            "input": ex.inputs[k]}
+
+
+def _dataset(case, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G_time, ok_time,
+             conv_init, conv_opt, rob) -> xr.Dataset:
+    n_g = case.n_g
+    G_time = np.where(ok_time[:, None, None], G_time, np.nan)
+    tmean = np.nanmean(psd_time, axis=0) if psd_time.shape[0] else np.full((2, n_g, acc_f.size), np.nan)
+    units = [o.units for o in case.outputs]
+    pu = {"units": "(component units)^2/Hz"}
+    data: dict[str, tuple] = {
+        "road_t": (("t_road",), road["t"], {"units": "s", "long_name": "time"}),
+        "road_z": (("t_road",), road["z"], {"units": "m", "long_name": f"input {road['input']}, sample 0"}),
+        "road_f": (("f_road",), road["f"], {"units": "Hz"}),
+        "road_psd_target": (("f_road",), road["target"], {"long_name": "target PSD of the input (one-sided)"}),
+        "road_psd_estimate": (("f_road",), road["psd"], {"long_name": "periodogram of road_z after the transient"}),
+        "acc_f": (("f_acc",), acc_f, {"units": "Hz"}),
+        "acc_psd_init": (("g", "f_acc"), tmean[0], {**pu, "long_name": "mean PSD of each component at d_init, "
+                                                                   "time path"}),
+        "acc_psd_opt": (("g", "f_acc"), tmean[1], {**pu, "long_name": "mean PSD at d_opt, time path"}),
+        "acc_psd_init_freq": (("g", "f_acc"), psd_freq_mean[0], {**pu, "long_name": "mean PSD at d_init, "
+                                                                             "frequency path, same samples"}),
+        "acc_psd_opt_freq": (("g", "f_acc"), psd_freq_mean[1], {**pu, "long_name": "mean PSD at d_opt, "
+                                                                           "frequency path, same samples"}),
+        "G_init": (("sample", "g"), G_tab[0], {"long_name": "G at d_init, frequency path"}),
+        "G_opt": (("sample", "g"), G_tab[1], {"long_name": "G at d_opt, frequency path"}),
+        "G_init_time": (("sample_time", "g"), G_time[:, 0], {"long_name": "G at d_init, time path"}),
+        "G_opt_time": (("sample_time", "g"), G_time[:, 1], {"long_name": "G at d_opt, time path"}),
+        "rob_level": (("level",), np.asarray(rob.levels), {"units": "1", "long_name": "uncertainty level"}),
+        "rob_d_opt": (("level", "design"), np.asarray(rob.d_opt), {}),
+        "rob_D_opt": (("level",), np.asarray(rob.D_opt), {}),
+        "rob_D_opt_lo": (("level",), np.asarray(rob.D_opt_ci_low), {}),
+        "rob_D_opt_hi": (("level",), np.asarray(rob.D_opt_ci_high), {}),
+        "rob_D_ref": (("level",), np.asarray(rob.D_ref), {"long_name": "D of the reference-level optimum"}),
+        "rob_D_ref_lo": (("level",), np.asarray(rob.D_ref_ci_low), {}),
+        "rob_D_ref_hi": (("level",), np.asarray(rob.D_ref_ci_high), {}),
+    }
+    dims = tuple(case.design_names)
+    for name, grid, v in zip(dims, cmap.grids, case.variables, strict=True):
+        data[f"map_{name}"] = ((name,), grid, {"units": v.units})
+    for key, arr, long in (("map_D", cmap.D, "robust cost D(d)"), ("map_D_stderr", cmap.stderr, "its standard error"),
+                           ("map_var", cmap.variance_part, "variance part of D"),
+                           ("map_bias2", cmap.bias2, "squared bias part of D")):
+        data[key] = (dims, np.asarray(arr), {"long_name": long})
+    n_conv = min(conv_init["n"].size, conv_opt["n"].size)
+    data["conv_n"] = (("conv",), conv_init["n"][:n_conv], {"units": "1", "long_name": "number of samples"})
+    for name, conv in (("init", conv_init), ("opt", conv_opt)):
+        for key, suffix in (("D", ""), ("lo", "_lo"), ("hi", "_hi")):
+            data[f"conv_D_{name}{suffix}"] = (("conv",), conv[key][:n_conv], {})
+    ds = xr.Dataset({k: xr.Variable(dd, np.asarray(v), attrs) for k, (dd, v, attrs) in data.items()})
+    ds = ds.assign_coords(g=list(case.performance_names), design=list(case.design_names),
+                          g_units=("g", units))
+    ds.attrs.update({"title": f"robustmbs robust-design study: {case.config.name}",
+                     "V": np.nan if summary["V"] is None else summary["V"], "V_units": "m/s",
+                     "d_init": summary["d_init"], "d_opt": summary["d_opt"], "seed": case.config.seed,
+                     "robustmbs_version": robustmbs.__version__})
+    return ds
+
+
+def _fmt(v: float, ci: list[float]) -> str:
+    return f"{v:.3g} [{ci[0]:.3g}, {ci[1]:.3g}]"
+
+
+def table_rows(summary: dict) -> list[list[str]]:
+    """The statistics table: mean and variance of each component, D, at both designs by both paths."""
+    names = summary["performance_names"]
+    units = [p["units"] for p in summary["case"]["performance"]]
+    cols = [summary[c] for c in ("init", "opt", "init_time", "opt_time")]
+    rows = []
+    for i, (n, u) in enumerate(zip(names, units, strict=True)):
+        rows.append([f"mean {n} [{u}]", *(_fmt(c["mean_G"][i], c["mean_G_ci"][i]) for c in cols)])
+    for i, (n, u) in enumerate(zip(names, units, strict=True)):
+        rows.append([f"var {n} [({u})^2]", *(_fmt(c["var_G"][i], c["var_G_ci"][i]) for c in cols)])
+    rows.append(["D", *(_fmt(c["D"], c["D_ci"]) for c in cols)])
+    return rows
+
+
+_HEAD = ["quantity", "initial (frequency)", "optimal (frequency)", "initial (time)", "optimal (time)"]
+
+
+def _write(out: Path, summary: dict, ds: xr.Dataset) -> None:
+    def replace(path: Path, write: Any) -> None:
+        tmp = path.with_name(path.name + ".part")
+        write(tmp)
+        tmp.replace(path)
+
+    replace(out / "summary.json",
+            lambda p: p.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", "utf-8"))
+    replace(out / "study.nc", lambda p: ds.to_netcdf(p, engine="h5netcdf"))
+    s = summary
+    names = ", ".join(f"{n} = {v:.4g}" for n, v in zip(s["design_names"], s["d_opt"], strict=True))
+    md = [
+        f"# Statistics of G at the initial and the optimal design: {s['name']}", "",
+        f"d_opt: {names}. Frequency path: {s['init']['n_samples']} samples; time path: "
+        f"{s['init_time']['n_samples']} samples; 95 % confidence intervals in brackets.", "",
+        "| " + " | ".join(_HEAD) + " |", "|" + "---|" * len(_HEAD),
+        *("| " + " | ".join(r) + " |" for r in table_rows(s)), "",
+    ]
+    replace(out / "table1.md", lambda p: p.write_text("\n".join(md), "utf-8"))
+
+    def write_csv(p: Path) -> None:
+        with open(p, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["quantity", *(f"{c}{x}" for c in ("initial_frequency", "optimal_frequency", "initial_time",
+                                                           "optimal_time") for x in ("", "_lo", "_hi"))])
+            keys = [("mean", "mean_G", i) for i in range(len(s["performance_names"]))] + \
+                   [("var", "var_G", i) for i in range(len(s["performance_names"]))] + [("", "D", None)]
+            for prefix, key, i in keys:
+                label = "D" if i is None else f"{prefix}_{s['performance_names'][i]}"
+                row = [label]
+                for c in ("init", "opt", "init_time", "opt_time"):
+                    v = s[c][key] if i is None else s[c][key][i]
+                    ci = s[c][f"{key}_ci"] if i is None else s[c][f"{key}_ci"][i]
+                    row += [v, ci[0], ci[1]]
+                w.writerow(row)
+
+    replace(out / "table1.csv", write_csv)
