@@ -125,6 +125,87 @@ def _config(study: Path | None, *, seed: int | None = None, samples: int | None 
     return validate_config(data, source=str(study) if study else "reference study (with options)")
 
 
+def _is_case(study: Path | None) -> bool:
+    """Whether ``study`` is a case file (design variables, performance components) rather
+    than a reference-study file; a file that cannot be read is left to the loaders' errors."""
+    if study is None:
+        return False
+    import tomllib
+
+    from robustmbs.study import is_case_document
+
+    try:
+        return is_case_document(tomllib.loads(Path(study).read_bytes().decode("utf-8")))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
+        return False
+
+
+def _case(study: Path, *, seed: int | None = None, samples: int | None = None, executor: str | None = None,
+          workers: int | None = None, scheduler: str | None = None, full: bool = False) -> Any:
+    """The case file with the command line's overrides (validated)."""
+    from robustmbs.study import FULL_BUDGET, load_case_config, validate_case_config
+
+    data = load_case_config(study).model_dump()
+    if full:
+        data["budget"].update(FULL_BUDGET)
+    if seed is not None:
+        data["seed"] = seed
+    if samples is not None:
+        for key in ("map_samples", "table_samples"):
+            data["budget"][key] = samples
+    ex = data["execution"]
+    if executor is not None:
+        ex["executor"] = executor
+        if executor != "dask":
+            ex["scheduler"] = None
+        if executor == "serial":
+            ex["workers"] = None
+    if workers is not None:
+        ex["workers"] = workers
+    if scheduler is not None:
+        ex["scheduler"] = scheduler
+    return validate_case_config(data, source=f"{study} (with options)")
+
+
+def _study_case(study_file: Path, out: Path, resume: bool, report: bool, **options: Any) -> None:
+    """``robustmbs study CASE.toml``: the study of a user's case."""
+    from robustmbs.study import run_case
+    from robustmbs.study._case_run import table_rows
+
+    try:
+        cfg = _case(study_file, **options)
+        with _progress() as p:
+            res = run_case(cfg, out=out, resume=resume, progress=_RichProgress(p), report=report,
+                           base_dir=Path(study_file).resolve().parent)
+    except InputError as err:
+        _fail(err)
+        return
+    s = res.summary
+    d_opt = ", ".join(f"{n} = {v:.4g}" for n, v in zip(s["design_names"], s["d_opt"], strict=True))
+    t = Table(title=f"{s['name']}: d_opt ({d_opt})")
+    for col in ("", "initial", "optimal", "initial (time)", "optimal (time)"):
+        t.add_column(col)
+    for row in table_rows(s):
+        t.add_row(*row)
+    _out.print(t)
+    _out.print(f"results in {out} ({s['timings_s']['total']:.0f} s)")
+
+
+def _compile_ahead(cfg: Any, progress: _RichProgress) -> None:
+    """Compile the study's kernels before it, in parallel, when numba's cache lacks them; say so."""
+    from robustmbs._warmup import warm_up
+
+    w = warm_up(cfg, progress=progress)
+    if not w.compiled:
+        return
+    jobs = ", ".join(f"{k} {v:.0f} s" for k, v in w.jobs.items())
+    _err.print(f"compiled the numba kernels in {w.seconds:.0f} s ({jobs or 'none'}; first run: later runs "
+               "load them from the cache)", highlight=False, markup=False)
+    for name, why in w.failed.items():
+        _err.print(f"compiling the {name} ahead failed ({why}); the study compiles it as it goes",
+                   highlight=False, markup=False)
+
+
 def _g(x: Any) -> str:
     return f"{float(x):.4g}"
 
@@ -142,15 +223,25 @@ def study(
     full: Annotated[bool, typer.Option("--full", help="The paper-scale budget: 21 x 21 x 500 map, 2000 samples "
                                        "at Table 1 (about 70 s on 2 cores).")] = False,
     report: Annotated[bool, typer.Option(help="Draw the figures and write report.html.")] = True,
+    compile_ahead: Annotated[bool, typer.Option(help="On a first run (numba cache empty), compile the kernels "
+                                                "first, the time and the frequency path in parallel processes.")]
+    = True,
 ) -> None:
     """Run the whole robust-design study and write OUT (summary.json, study.nc, table1, figures, report)."""
     from robustmbs.study import run_study
 
+    if _is_case(study_file):
+        _study_case(study_file, out, resume, report, seed=seed, samples=samples, executor=executor,
+                    workers=workers, scheduler=scheduler, full=full)
+        return
     try:
         cfg = _config(study_file, seed=seed, samples=samples, executor=executor, workers=workers,
                       scheduler=scheduler, full=full)
         with _progress() as p:
-            res = run_study(cfg, out=out, resume=resume, progress=_RichProgress(p), report=report)
+            progress = _RichProgress(p)
+            if compile_ahead:
+                _compile_ahead(cfg, progress)
+            res = run_study(cfg, out=out, resume=resume, progress=progress, report=report)
     except InputError as err:
         _fail(err)
         return

@@ -1,4 +1,11 @@
-"""robustmbs.study: the ride-comfort robust-design study of the paper, from one file or command.
+"""robustmbs.study: robust-design studies, from one file or command.
+
+- robust-design cases for any model: :func:`load_case_config` (a case file, TOML) into a
+  :class:`CaseConfig`, :func:`build_case` against its model into a :class:`Case`, and
+  :func:`run_case` (the whole study of it into a results directory), with
+  :class:`CaseProblem` (``performance(d, level)`` for :mod:`robustmbs.design`);
+
+The reference ride-comfort study of the paper:
 
 - :func:`load_config` / :func:`default_config`: a study file (TOML), validated into a
   :class:`StudyConfig` (one error listing every problem with its place in the file);
@@ -23,6 +30,10 @@ from robustmbs.study._api import (
     robustness_study,
     simulate_design,
 )
+from robustmbs.study._case import Case, build_case, case_of
+from robustmbs.study._case_config import CaseConfig, is_case_document, load_case_config, validate_case_config
+from robustmbs.study._case_frequency import CaseProblem
+from robustmbs.study._case_run import calibrate, run_case
 from robustmbs.study._config import FULL_BUDGET, StudyConfig, default_config, load_config
 from robustmbs.study._problem import RideComfortProblem, parameter_space
 from robustmbs.study._run import PAPER, StudyResult, calibrate_speed, run_study
@@ -58,6 +69,9 @@ __all__ = [
     "FULL_BUDGET",
     "PAPER",
     "PAPER_RESULTS",
+    "Case",
+    "CaseConfig",
+    "CaseProblem",
     "DesignRun",
     "FigureFiles",
     "Optimisation",
@@ -65,8 +79,13 @@ __all__ = [
     "RideComfortProblem",
     "StudyConfig",
     "StudyResult",
+    "build_case",
+    "calibrate",
     "calibrate_speed",
+    "case_of",
     "default_config",
+    "is_case_document",
+    "load_case_config",
     "load_config",
     "load_results",
     "make_figures",
@@ -74,7 +93,9 @@ __all__ = [
     "parameter_space",
     "propagate",
     "robustness_study",
+    "run_case",
     "run_study",
     "simulate_design",
+    "validate_case_config",
     "write_report",
 ]
