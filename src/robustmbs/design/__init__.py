@@ -40,6 +40,7 @@ from robustmbs.design._cost import (
     robust_cost,
 )
 from robustmbs.design._map import CostMap, cost_map
+from robustmbs.design._multifidelity import MultiFidelityCost, multifidelity_cost
 from robustmbs.design._optimize import METHODS, DesignResult, NeighbourComparison, optimize
 from robustmbs.design._robustness import RobustnessResult, robustness
 
@@ -51,11 +52,13 @@ __all__ = [
     "CostMap",
     "DesignResult",
     "Estimate",
+    "MultiFidelityCost",
     "NeighbourComparison",
     "NullProgress",
     "Progress",
     "RobustnessResult",
     "cost_map",
+    "multifidelity_cost",
     "optimize",
     "paired_difference",
     "robust_cost",

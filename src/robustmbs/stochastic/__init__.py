@@ -54,6 +54,11 @@ from robustmbs.stochastic._montecarlo import (
     load_monte_carlo,
     run_monte_carlo,
 )
+from robustmbs.stochastic._multifidelity import (
+    MultiFidelityEstimate,
+    multifidelity_mean,
+    multifidelity_variance,
+)
 from robustmbs.stochastic._parameters import DesignParameter, ParameterSpace
 from robustmbs.stochastic._process import synthesis_frequencies, synthesize
 from robustmbs.stochastic._rigid_body import (
@@ -104,6 +109,7 @@ __all__ = [
     "LogNormal",
     "MonteCarloResult",
     "MonteCarloSampler",
+    "MultiFidelityEstimate",
     "NullProgress",
     "ParameterSpace",
     "ProcessExecutor",
@@ -131,6 +137,8 @@ __all__ = [
     "make_executor",
     "max_dispersion",
     "mean_estimate",
+    "multifidelity_mean",
+    "multifidelity_variance",
     "pdf_estimate",
     "quantile_estimate",
     "road_tracks",
