@@ -49,15 +49,24 @@ import scipy.linalg
 from robustmbs.errors import InputError, ModelError, ProblemCollector
 from robustmbs.multibody._elements import (
     Actuator,
+    AppliedLoad,
     BushingSpringDamper,
     CartesianSpringDamper,
+    Cylindrical,
     Driving,
     Fixed,
+    JointDriver,
+    NonlinearSpringDamper,
+    Planar,
+    PointOnLine,
+    PointOnPlane,
     PointToPointActuator,
     Prismatic,
     Revolute,
     Spherical,
     SpringDamper,
+    TorsionalSpringDamper,
+    Universal,
     _tidy_messages,
     inertia_problems,
 )
@@ -302,6 +311,10 @@ class _Prims:
     b: np.ndarray  # dot1 only
     si: np.ndarray  # dot2 only
     sj: np.ndarray  # dot2 only
+    # angle rows among the dot1 rows (JointDriver of a revolute joint): the second vector
+    # of body i (n2; ``a`` is n1, ``b`` body j's n1) and the mask of those rows
+    c: np.ndarray | None = None
+    angle: np.ndarray | None = None
 
 
 class Assembly:
@@ -333,6 +346,9 @@ class Assembly:
         self.actuators = [f for f in model.forces if isinstance(f, Actuator)]
         self.p2p = [f for f in model.forces if isinstance(f, PointToPointActuator)]
         self.frictions = [f for f in model.forces if isinstance(f, JointFriction)]
+        self.loads = [f for f in model.forces if isinstance(f, AppliedLoad)]
+        self.nonlinear = [f for f in model.forces if isinstance(f, NonlinearSpringDamper)]
+        self.torsions = [f for f in model.forces if isinstance(f, TorsionalSpringDamper)]
         self.element_names = {
             "spring": [f.name for f in self.springs],
             "cartesian": [f.name for f in self.cartesians],
@@ -340,11 +356,17 @@ class Assembly:
             "actuator": [f.name for f in self.actuators],
             "p2p_actuator": [f.name for f in self.p2p],
             "friction": [f.name for f in self.frictions],
+            "load": [f.name for f in self.loads],
+            "nonlinear": [f.name for f in self.nonlinear],
+            "torsion": [f.name for f in self.torsions],
         }
-        # drivers
-        self.drivers = [j for j in self.joints if isinstance(j, Driving)]
+        # drivers (their values are columns 0 .. n_drivers - 1 of BoundModel.drive; the
+        # time functions of applied loads follow them)
+        self.drivers = [j for j in self.joints if isinstance(j, (Driving, JointDriver))]
         self.driver_names = [j.name for j in self.drivers]
-        self.input_names = sorted({j.motion for j in self.drivers if isinstance(j.motion, str)})
+        self.input_names = sorted(
+            {j.motion for j in self.drivers if isinstance(j.motion, str)}
+            | {f.scale for f in self.loads if isinstance(f.scale, str)})
         # reference configuration
         nb = self.n_bodies
         self.ref_r = np.zeros((nb + 1, 3))
@@ -384,24 +406,37 @@ class Assembly:
     # -- rows ---------------------------------------------------------------------------
     def _build_rows(self) -> None:
         """Static topology of the primitive rows of every joint."""
-        d1 = {"bi": [], "bj": [], "joint": [], "spec": []}
+        d1 = {"bi": [], "bj": [], "joint": [], "spec": [], "driver": []}
         d2 = {"bi": [], "bj": [], "joint": [], "spec": [], "driver": []}
         for jk, j in enumerate(self.joints):
             bi, bj = self._bi(j.body_i), self._bi(j.body_j)
 
-            def add1(spec, jk=jk, bi=bi, bj=bj):
+            def add1(spec, drv=-1, jk=jk, bi=bi, bj=bj):
                 d1["bi"].append(bi), d1["bj"].append(bj), d1["joint"].append(jk)
-                d1["spec"].append(spec)
+                d1["spec"].append(spec), d1["driver"].append(drv)
 
             def add2(spec, drv=-1, jk=jk, bi=bi, bj=bj):
                 d2["bi"].append(bi), d2["bj"].append(bj), d2["joint"].append(jk)
                 d2["spec"].append(spec), d2["driver"].append(drv)
 
-            if isinstance(j, (Spherical, Revolute, Fixed)):
+            if isinstance(j, (Spherical, Revolute, Fixed, Universal)):
                 for e in ("ex", "ey", "ez"):
                     add2(e)
-            if isinstance(j, Revolute):
+            if isinstance(j, (Revolute, Cylindrical)):
                 add1(("n1", "u")), add1(("n2", "u"))
+            if isinstance(j, (Cylindrical, PointOnLine)):
+                add2("n1"), add2("n2")
+            if isinstance(j, Universal):
+                add1(("u", "w"))
+            if isinstance(j, Planar):
+                add1(("u", "n1")), add1(("u", "n2"))
+            if isinstance(j, (Planar, PointOnPlane)):
+                add2("u")
+            if isinstance(j, JointDriver):
+                if j.mode == "angle":
+                    add1(("angle", "angle"), self.drivers.index(j))
+                else:
+                    add2("u", self.drivers.index(j))
             if isinstance(j, Fixed):
                 add1(("ex", "ey")), add1(("ey", "ez")), add1(("ez", "ex"))
             if isinstance(j, Prismatic):
@@ -418,6 +453,9 @@ class Assembly:
         self.row_bi = np.concatenate([self._d1["bi"], self._d2["bi"]]).astype(np.int64)
         self.row_bj = np.concatenate([self._d1["bj"], self._d2["bj"]]).astype(np.int64)
         self.row_joint = np.concatenate([self._d1["joint"], self._d2["joint"]]).astype(np.int64)
+        self.row_driver = np.concatenate([self._d1["driver"], self._d2["driver"]]).astype(np.int64)
+        self.row_angle = np.array([sp[0] == "angle" for sp in d1["spec"]]
+                                  + [False] * self.n_dot2, dtype=bool)
         nd, nb = self.n_dynamic, self.n_bodies
         is_dyn = lambda b: b < nd  # noqa: E731
         self.dyn_rows_all = np.array(
@@ -446,6 +484,10 @@ class Assembly:
             b = nd + k
             name = self.body_names[b]
             rows = [rr for rr in self.kin_rows_all if b in (self.row_bi[rr], self.row_bj[rr])]
+            if any(self.row_angle[rr] for rr in rows):
+                pc.add(f"massless body '{name}' is driven by a JointDriver of a revolute joint: "
+                       "angle drivers act on bodies with mass only (give it mass and inertia)")
+                continue
             other = {int(self.row_bi[rr]) if self.row_bj[rr] == b else int(self.row_bj[rr]) for rr in rows}
             if other - {nb}:
                 pc.add(
@@ -492,7 +534,7 @@ class Assembly:
         self.indeterminate = sorted({self.joint_names[self.row_joint[r]] for r in self.redundant_rows})
 
     def _is_driver_row(self, row: int) -> bool:
-        return bool(row >= self.n_dot1 and self._d2["driver"][row - self.n_dot1] >= 0)
+        return bool(self.row_driver[row] >= 0)
 
     def _check_drivers_independent(self, pc, C, keep, drop, rows) -> None:
         """Report every dependency among constraint rows that involves a driving constraint.
@@ -584,16 +626,27 @@ class Assembly:
             n = self.n_dot1
             a = np.zeros((S, n, 3))
             b = np.zeros((S, n, 3))
+            c = np.zeros((S, n, 3))
             for k, (sa, sb) in enumerate(self._d1["spec"]):
                 jk = self._d1["joint"][k]
                 u = ju[:, jk]
+                if sa == "angle":
+                    # theta = atan2(n2_i . n1_j, n1_i . n1_j): a = n1 on i, b = n1 on j, c = n2 on i
+                    a[:, k], c[:, k] = _perpendiculars(u)
+                    b[:, k] = a[:, k]
+                    continue
                 a[:, k] = self._vec(sa, None, u)
-                b[:, k] = self._vec(sb, None, u)
+                if sb == "w":  # the second pin of a universal joint (nominal)
+                    b[:, k] = self.joints[jk].axis_j
+                else:
+                    b[:, k] = self._vec(sb, None, u)
             bi, bj = self._d1["bi"], self._d1["bj"]
             a = _mtv(self.ref_R[bi], a)
             b = _mtv(self.ref_R[bj], b)
+            c = _mtv(self.ref_R[bi], c)
             z = np.zeros((S, n, 3))
-            return _Prims(bi, bj, self._d1["joint"], -np.ones(n, dtype=np.int64), a, b, z, z)
+            return _Prims(bi, bj, self._d1["joint"], self._d1["driver"], a, b, z, z, c,
+                          self.row_angle[:n].copy())
 
         def build2():
             n = self.n_dot2
@@ -647,6 +700,30 @@ class Assembly:
         wb = cross(Wj, b)
         phi1 = _dot(a, b)
         quad1 = _dot(cross(Wi, wa), b) + 2 * _dot(wa, wb) + _dot(a, cross(Wj, wb))
+        cw1 = axb
+        if p1.angle is not None and np.any(p1.angle):
+            # angle rows: theta = atan2(y, x), x = a.b, y = c.b; dtheta = (x dy - y dx)/rho^2,
+            # its Jacobian and quadratic term from those of the two dot1 products
+            ang = p1.angle
+            aa, bb = a[..., ang, :], b[..., ang, :]
+            cc = _mv(Ri[..., ang, :, :], p1.c[:, ang])
+            Wia, Wja = Wi[..., ang, :], Wj[..., ang, :]
+            x, y = _dot(aa, bb), _dot(cc, bb)
+            rho2 = x * x + y * y
+            axb_a, cxb = cross(aa, bb), cross(cc, bb)
+            dW = Wia - Wja
+            xd, yd = _dot(axb_a, dW), _dot(cxb, dW)
+            qx = quad1[..., ang]
+            wc, wb_ = cross(Wia, cc), cross(Wja, bb)
+            qy = _dot(cross(Wia, wc), bb) + 2 * _dot(wc, wb_) + _dot(cc, cross(Wja, wb_))
+            g = (x[..., None] * cxb - y[..., None] * axb_a) / rho2[..., None]
+            phi1 = phi1.copy()
+            quad1 = quad1.copy()
+            cw1 = axb.copy()
+            phi1[..., ang] = np.arctan2(y, x)
+            quad1[..., ang] = ((x * qy - y * qx) / rho2
+                               - 2 * (x * xd + y * yd) * (x * yd - y * xd) / (rho2 * rho2))
+            cw1[..., ang, :] = g
         z1 = np.zeros_like(axb)
         # dot2
         bi, bj = p2.bi, p2.bj
@@ -672,8 +749,8 @@ class Assembly:
         out["quad"] = np.concatenate([quad1, quad2], axis=-1)
         out["cti"] = np.concatenate([z1, -a2], axis=-2)
         out["ctj"] = np.concatenate([z1, a2], axis=-2)
-        out["cwi"] = np.concatenate([axb, cross(a2, Pj - ri)], axis=-2)
-        out["cwj"] = np.concatenate([-axb, cross(swj, a2)], axis=-2)
+        out["cwi"] = np.concatenate([cw1, cross(a2, Pj - ri)], axis=-2)
+        out["cwj"] = np.concatenate([-cw1, cross(swj, a2)], axis=-2)
         return out
 
     def _side_block(self, vals, row, body):
@@ -788,6 +865,38 @@ class BoundModel:
         pa = asm.p2p
         self.pa_i, self.pa_si = lp([f.body_i for f in pa], [f.point_i for f in pa])
         self.pa_j, self.pa_sj = lp([f.body_j for f in pa], [f.point_j for f in pa])
+        # compiled force laws: loads, nonlinear point-to-point elements, torsional elements
+        self.load_motions = []
+        for f_ in asm.loads:
+            mo = f_.scale
+            if isinstance(mo, str):
+                mo = as_motion(f"inputs['{mo}']", inputs[mo])
+            self.load_motions.append(mo)
+        ld = asm.loads
+        self.ld_b, self.ld_s = lp([f.body_i for f in ld], [f.point for f in ld])
+        self.ld_follow = np.array([f.follower for f in ld], dtype=bool)
+        # body-fixed (follower) vectors are given at the reference configuration
+        RL = asm.ref_R[self.ld_b] if len(ld) else np.zeros((0, 3, 3))
+        F0 = np.array([f.force for f in ld]).reshape(-1, 3)
+        T0 = np.array([f.torque for f in ld]).reshape(-1, 3)
+        self.ld_F = np.where(self.ld_follow[:, None], _mtv(RL, F0), F0)
+        self.ld_T = np.where(self.ld_follow[:, None], _mtv(RL, T0), T0)
+        nl = asm.nonlinear
+        self.nl_i, self.nl_si = lp([f.body_i for f in nl], [f.point_i for f in nl])
+        self.nl_j, self.nl_sj = lp([f.body_j for f in nl], [f.point_j for f in nl])
+        self.nl_l0 = np.array([f.rest_length for f in nl], dtype=float)
+        to = asm.torsions
+        self.to_i = np.array([asm._bi(f.body_i) for f in to], dtype=np.int64)
+        self.to_j = np.array([asm._bi(f.body_j) for f in to], dtype=np.int64)
+        self.to_a = np.zeros((S, len(to), 3))
+        self.to_b = np.zeros((S, len(to), 3))
+        self.to_c = np.zeros((S, len(to), 3))
+        for k, f_ in enumerate(to):
+            n1, n2 = _perpendiculars(params.joint_axis[:, asm.joint_index(f_.joint.name)])
+            self.to_a[:, k] = _mtv(asm.ref_R[self.to_i[k]], n1)
+            self.to_c[:, k] = _mtv(asm.ref_R[self.to_i[k]], n2)
+            self.to_b[:, k] = _mtv(asm.ref_R[self.to_j[k]], n1)
+        self.to_th0 = np.array([f.rest_angle for f in to], dtype=float)
         self.g = asm.gravity
         # dynamic rows
         self.rows = asm.dyn_rows
@@ -800,22 +909,22 @@ class BoundModel:
         self.friction = FrictionSolver(self) if asm.frictions else None
 
     def _row_drivers(self, rows: np.ndarray) -> np.ndarray:
-        asm = self.asm
-        out = -np.ones(len(rows), dtype=np.int64)
-        for k, r in enumerate(rows):
-            if r >= asm.n_dot1:
-                out[k] = asm._d2["driver"][r - asm.n_dot1]
-        return out
+        return self.asm.row_driver[np.asarray(rows, dtype=np.int64)].copy()
 
     # -- inputs -------------------------------------------------------------------------
     def drive(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Driver values at times t (n_t,): f, df, ddf each of shape (n_t, S, n_drivers)."""
+        """Driver values at times t (n_t,): f, df, ddf each of shape (n_t, S, n_drivers + n_loads).
+
+        Columns ``0 .. n_drivers - 1`` are the driving constraints' motions, the following
+        ones the time functions (``scale``) of the applied loads, in ``Assembly.loads``
+        order (the compiled kernel reads them from the same table)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        S, nt, nm = self.n_samples, t.shape[0], len(self.motions)
+        motions = self.motions + self.load_motions
+        S, nt, nm = self.n_samples, t.shape[0], len(motions)
         f = np.zeros((nt, S, nm))
         df = np.zeros((nt, S, nm))
         ddf = np.zeros((nt, S, nm))
-        for k, mo in enumerate(self.motions):  # loop over drivers, vectorised over time
+        for k, mo in enumerate(motions):  # loop over drivers, vectorised over time
             a, b, c = mo.evaluate(t)
             f[:, :, k] = np.broadcast_to(np.asarray(a).reshape(nt, -1), (nt, S))
             df[:, :, k] = np.broadcast_to(np.asarray(b).reshape(nt, -1), (nt, S))
@@ -984,7 +1093,72 @@ class BoundModel:
             fj = -ten[:, None, None] * e
             apply(self.pa_i[k : k + 1], swi, -fj)
             apply(self.pa_j[k : k + 1], swj, fj)
+        self._compiled_law_forces(t, r, R, v, W, apply, T)
         return F, T
+
+    # -- the force elements the kernel also evaluates (its oracle) -------------------------
+    def _load_scales(self, t: float) -> np.ndarray:
+        """(S, n_loads) values of the loads' time functions at time t."""
+        S = self.n_samples
+        out = np.zeros((S, len(self.load_motions)))
+        for k, mo in enumerate(self.load_motions):
+            out[:, k] = np.broadcast_to(np.asarray(mo.evaluate(np.array([t]))[0]).reshape(-1), (S,))
+        return out
+
+    def _nonlinear_state(self, r, R, v, W):
+        Pi = r[:, self.nl_i] + _mv(R[:, self.nl_i], self.nl_si)
+        Pj = r[:, self.nl_j] + _mv(R[:, self.nl_j], self.nl_sj)
+        swi = _mv(R[:, self.nl_i], self.nl_si)
+        swj = _mv(R[:, self.nl_j], self.nl_sj)
+        vi = v[:, self.nl_i] + cross(W[:, self.nl_i], swi)
+        vj = v[:, self.nl_j] + cross(W[:, self.nl_j], swj)
+        d = Pj - Pi
+        ln = np.linalg.norm(d, axis=-1)
+        e = d / np.maximum(ln, 1e-300)[..., None]
+        return swi, swj, e, ln - self.nl_l0, _dot(e, vj - vi)
+
+    def _torsion_state(self, R, W):
+        """Angle (wrapped, minus the rest angle), its rate and the vector g with
+        dtheta/dt = g . (W_i - W_j), each (S, n_torsion[, 3])."""
+        a = _mv(R[:, self.to_i], self.to_a)
+        c = _mv(R[:, self.to_i], self.to_c)
+        b = _mv(R[:, self.to_j], self.to_b)
+        x, y = _dot(a, b), _dot(c, b)
+        g = (x[..., None] * cross(c, b) - y[..., None] * cross(a, b)) / (x * x + y * y)[..., None]
+        th = np.remainder(np.arctan2(y, x) - self.to_th0 + np.pi, 2 * np.pi) - np.pi
+        return th, _dot(g, W[:, self.to_i] - W[:, self.to_j]), g
+
+    def _compiled_law_forces(self, t, r, R, v, W, apply, T):
+        asm = self.asm
+        if len(self.ld_b):
+            sc = self._load_scales(t)
+            Rb = R[:, self.ld_b]
+            Fv = np.where(self.ld_follow[:, None], _mv(Rb, self.ld_F), self.ld_F) * sc[..., None]
+            Tv = np.where(self.ld_follow[:, None], _mv(Rb, self.ld_T), self.ld_T) * sc[..., None]
+            apply(self.ld_b, _mv(Rb, self.ld_s), Fv)
+            np.add.at(T, (slice(None), self.ld_b), Tv)
+        if len(self.nl_i):
+            swi, swj, e, x, rate = self._nonlinear_state(r, R, v, W)
+            ten = np.zeros_like(x)
+            for k, f_ in enumerate(asm.nonlinear):
+                for law in f_.springs:
+                    ten[:, k] += law.value(x[:, k])
+                for law in f_.dampers:
+                    ten[:, k] += law.value(rate[:, k])
+            fj = -ten[..., None] * e
+            apply(self.nl_i, swi, -fj)
+            apply(self.nl_j, swj, fj)
+        if len(self.to_i):
+            th, rate, g = self._torsion_state(R, W)
+            tau = np.zeros_like(th)
+            for k, f_ in enumerate(asm.torsions):
+                for law in f_.springs:
+                    tau[:, k] += law.value(th[:, k])
+                for law in f_.dampers:
+                    tau[:, k] += law.value(rate[:, k])
+            tj = tau[..., None] * g  # -tau d(theta)/d(w_j), with d(theta)/d(w_j) = -g
+            np.add.at(T, (slice(None), self.to_j), tj)
+            np.add.at(T, (slice(None), self.to_i), -tj)
 
     # -- equations of motion --------------------------------------------------------------
     def constraint_terms(self, t_drive, r, R, v, W, kin: Kinematics):
@@ -997,6 +1171,9 @@ class BoundModel:
         drv = self.rows_driver
         fr, dfr, ddfr = _pick(f, drv), _pick(df, drv), _pick(ddf, drv)
         phi = vals["phi"][..., rows] - fr
+        ang = asm.row_angle[rows]
+        if np.any(ang):  # an angle's error, wrapped: a driven crank turns any number of times
+            phi[..., ang] = np.remainder(phi[..., ang] + np.pi, 2 * np.pi) - np.pi
         C = asm._dyn_matrix(vals, rows, R)
         gamma = -vals["quad"][..., rows] + ddfr
         # known accelerations of massless bodies on mixed rows
@@ -1131,8 +1308,74 @@ class BoundModel:
             Pj = r[:, self.ca_j] + _mv(R[:, self.ca_j], self.ca_sj)
             dl = _mtv(R[:, self.ca_f], Pj - Pi) - self.ca_d0
             el += np.sum(0.5 * self.ca_k * dl * dl, axis=(-1, -2))
+        if len(self.bu_i):
+            e, _ = self._bushing_deflection(r, R, np.zeros_like(r), np.zeros_like(r))
+            el += np.sum(0.5 * np.einsum("sni,snij,snj->sn", e, self.bu_k, e), -1)
+        if len(self.nl_i):
+            zeros = np.zeros_like(r)
+            _, _, _, x, _ = self._nonlinear_state(r, R, zeros, zeros)
+            for k, f_ in enumerate(self.asm.nonlinear):
+                for law in f_.springs:
+                    el += law.potential(x[:, k])
+        if len(self.to_i):
+            th, _, _ = self._torsion_state(R, np.zeros_like(r))
+            for k, f_ in enumerate(self.asm.torsions):
+                for law in f_.springs:
+                    el += law.potential(th[:, k])
         return {"kinetic": kinetic, "gravitational": grav, "elastic": el,
                 "total": kinetic + grav + el}
+
+    def _bushing_deflection(self, r, R, v, W):
+        """Bushing deflections e and rates (S, n_bushing, 6), as :meth:`forces` uses them."""
+        Ri, Rj = R[:, self.bu_i], R[:, self.bu_j]
+        swi, swj = _mv(Ri, self.bu_si), _mv(Rj, self.bu_sj)
+        Pi, Pj = r[:, self.bu_i] + swi, r[:, self.bu_j] + swj
+        vi = v[:, self.bu_i] + cross(W[:, self.bu_i], swi)
+        vj = v[:, self.bu_j] + cross(W[:, self.bu_j], swj)
+        Rrel = np.einsum("snji,snjk->snik", Ri, Rj)
+        dR = np.einsum("snij,nkj->snik", Rrel, self.bu_Rrel0)
+        th = quat_to_rotvec(quat_from_matrix(dR))
+        e = np.concatenate([_mtv(Ri, Pj - Pi), th], -1)
+        ed = np.concatenate([_mtv(Ri, vj - vi), _mtv(Ri, W[:, self.bu_j] - W[:, self.bu_i])], -1)
+        return e, ed
+
+    def dissipation(self, st: State, kin: Kinematics) -> np.ndarray:
+        """Power dissipated by every damper [W], (S,): what the dampers take out of the
+        mechanical energy (``d(total)/dt = -dissipation`` for a model whose other elements
+        are conservative, with no driven or applied inputs).
+
+        Linear point-to-point and Cartesian dampers, bushing damping (``ed^T C ed``), the
+        damper laws of nonlinear and torsional elements (``F(rate) rate``).
+        """
+        r, R, v, W = self._full(st, kin)
+        out = np.zeros(self.n_samples)
+        if len(self.sp_i):
+            Pi, Pj = (r[:, b] + _mv(R[:, b], s) for b, s in ((self.sp_i, self.sp_si),
+                                                              (self.sp_j, self.sp_sj)))
+            vi = v[:, self.sp_i] + cross(W[:, self.sp_i], _mv(R[:, self.sp_i], self.sp_si))
+            vj = v[:, self.sp_j] + cross(W[:, self.sp_j], _mv(R[:, self.sp_j], self.sp_sj))
+            d = Pj - Pi
+            rate = _dot(d / np.linalg.norm(d, axis=-1, keepdims=True), vj - vi)
+            out += np.sum(self.sp_c * rate * rate, -1)
+        if len(self.ca_i):
+            vi = v[:, self.ca_i] + cross(W[:, self.ca_i], _mv(R[:, self.ca_i], self.ca_si))
+            vj = v[:, self.ca_j] + cross(W[:, self.ca_j], _mv(R[:, self.ca_j], self.ca_sj))
+            dd = _mtv(R[:, self.ca_f], vj - vi)
+            out += np.sum(self.ca_c * dd * dd, axis=(-1, -2))
+        if len(self.bu_i):
+            _, ed = self._bushing_deflection(r, R, v, W)
+            out += np.sum(np.einsum("sni,snij,snj->sn", ed, self.bu_c, ed), -1)
+        if len(self.nl_i):
+            _, _, _, _, rate = self._nonlinear_state(r, R, v, W)
+            for k, f_ in enumerate(self.asm.nonlinear):
+                for law in f_.dampers:
+                    out += law.value(rate[:, k]) * rate[:, k]
+        if len(self.to_i):
+            _, rate, _ = self._torsion_state(R, W)
+            for k, f_ in enumerate(self.asm.torsions):
+                for law in f_.dampers:
+                    out += law.value(rate[:, k]) * rate[:, k]
+        return out
 
     def joint_reactions(self, st: State, kin: Kinematics, lam: np.ndarray):
         """World force and torque that each joint applies to its body j, (S, n_joints, 3) each.
@@ -1155,10 +1398,14 @@ class BoundModel:
         np.add.at(F, (slice(None), jr), -lam[..., None] * vals["ctj"][:, rows])
         np.add.at(T, (slice(None), jr), -lam[..., None] * vals["cwj"][:, rows])
         # every joint has dot2 rows, all through its point: take the first one's arm on j
+        # (an angle driver has none: its reaction is a pure torque)
         p2 = self.prims[1]
-        first = np.array([int(np.flatnonzero(p2.joint == k)[0]) for k in range(nj)], dtype=np.int64)
-        arm = _mv(R[:, p2.bj[first]], p2.sj[:, first])
-        T -= cross(arm, F)
+        has = np.array([np.any(p2.joint == k) for k in range(nj)], dtype=bool)
+        first = np.array([int(np.flatnonzero(p2.joint == k)[0]) if has[k] else 0
+                          for k in range(nj)], dtype=np.int64)
+        if len(first) and p2.joint.size:
+            arm = _mv(R[:, p2.bj[first]], p2.sj[:, first]) * has[:, None]
+            T -= cross(arm, F)
         kin_joints = np.unique(asm.row_joint[asm.kin_rows_all])
         F[:, kin_joints] = np.nan
         T[:, kin_joints] = np.nan

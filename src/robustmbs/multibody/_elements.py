@@ -16,22 +16,32 @@ import numpy as np
 
 from robustmbs._validation import as_finite_array, check_nonnegative, check_vector
 from robustmbs.errors import InputError
+from robustmbs.multibody._laws import Law, as_law
 from robustmbs.multibody._signals import Motion, as_motion
 
 __all__ = [
     "Actuator",
+    "AppliedLoad",
     "Body",
     "BushingSpringDamper",
     "CartesianSpringDamper",
+    "Cylindrical",
     "Driving",
     "Fixed",
     "ForceElement",
     "Joint",
+    "JointDriver",
+    "NonlinearSpringDamper",
+    "Planar",
+    "PointOnLine",
+    "PointOnPlane",
     "PointToPointActuator",
     "Prismatic",
     "Revolute",
     "Spherical",
     "SpringDamper",
+    "TorsionalSpringDamper",
+    "Universal",
     "inertia_problems",
 ]
 
@@ -488,3 +498,251 @@ class PointToPointActuator(ForceElement):
         if not callable(force):
             raise InputError(f"`force` of element '{self.name}' must be callable f(t, l, dl), got {force!r}")
         self.force = force
+
+
+# ---------------------------------------------------------------------------------------
+# more joints, each a set of the dot1/dot2 primitives (see _assembly's module notes)
+# ---------------------------------------------------------------------------------------
+class _PointAxisJoint(Joint):
+    """A joint given by a point and a unit axis (world, reference configuration)."""
+
+    @_tidy_messages
+    def __init__(self, body_i: Body, body_j: Body, point, axis, *, name: str | None = None):
+        super().__init__(body_i, body_j, name)
+        self.point = check_vector(f"point` of joint '{self.name}' `", point)
+        self.axis = _unit(f"axis` of joint '{self.name}' `", axis)
+
+
+class Cylindrical(_PointAxisJoint):
+    """Cylindrical joint: body j rotates about and slides along ``axis`` of body i (4 equations).
+
+    The axes stay parallel (2 ``dot1``) and ``point`` of body j stays on body i's line
+    through ``point`` along ``axis`` (2 ``dot2``): a prismatic joint without its ``dot1``
+    that stops the rotation about the axis.
+    """
+
+    kind = "cylindrical"
+    n_equations = 4
+
+
+class PointOnLine(_PointAxisJoint):
+    """Point-on-line: ``point`` of body j stays on body i's line through it along ``axis``
+    (2 ``dot2`` along the perpendiculars of the axis; rotations free)."""
+
+    kind = "point_on_line"
+    n_equations = 2
+
+
+class PointOnPlane(_PointAxisJoint):
+    """Point-on-plane: ``point`` of body j stays on body i's plane through it with normal
+    ``axis`` (1 ``dot2``; the other five motions free)."""
+
+    kind = "point_on_plane"
+    n_equations = 1
+
+
+class Planar(_PointAxisJoint):
+    """Planar joint: body j slides in body i's plane of normal ``axis`` through ``point``
+    and rotates about that normal (3 equations: the normal of i stays perpendicular to two
+    in-plane vectors of j, 2 ``dot1``; the point stays in the plane, 1 ``dot2``)."""
+
+    kind = "planar"
+    n_equations = 3
+
+
+class Universal(Joint):
+    """Universal (Cardan, Hooke) joint: a common ``point`` and ``axis_i`` of body i kept
+    perpendicular to ``axis_j`` of body j (4 equations: 3 ``dot2`` and 1 ``dot1``).
+
+    The two axes are the cross's pins, given in world coordinates at the reference
+    configuration, where they must be perpendicular.
+    """
+
+    kind = "universal"
+    n_equations = 4
+
+    @_tidy_messages
+    def __init__(self, body_i: Body, body_j: Body, point, axis_i, axis_j, *,
+                 name: str | None = None):
+        super().__init__(body_i, body_j, name)
+        self.point = check_vector(f"point` of joint '{self.name}' `", point)
+        self.axis = _unit(f"axis_i` of joint '{self.name}' `", axis_i)
+        self.axis_j = _unit(f"axis_j` of joint '{self.name}' `", axis_j)
+        if abs(float(self.axis @ self.axis_j)) > 1e-9:
+            raise InputError(
+                f"`axis_i` and `axis_j` of joint '{self.name}' must be perpendicular at the "
+                f"reference configuration, got a cosine of {float(self.axis @ self.axis_j):.3g}")
+
+
+class JointDriver(Joint):
+    """Prescribed motion of a revolute joint's angle or a prismatic joint's translation.
+
+    For a :class:`Revolute` (or :class:`Cylindrical`) joint, its relative angle ``theta``,
+    body j about ``axis`` relative to body i, zero at the reference configuration, follows
+    ``motion(t)`` [rad]: one equation ``theta - motion(t) = 0`` (wrapped to (-pi, pi], so a
+    crank may turn any number of times). For a :class:`Prismatic` joint the displacement
+    of body j along ``axis`` from the reference configuration follows ``motion(t)`` [m]
+    (a :class:`Driving` constraint along the joint's axis through its point).
+
+    The multiplier of the row is the driving effort: ``SimulationResult.driving_effort(name)``
+    gives the torque about the axis [N m] (or the force along it [N]) that the driver
+    applies to body j.
+
+    Parameters
+    ----------
+    joint : Revolute, Cylindrical or Prismatic
+        The driven joint (already in, or added to, the model).
+    motion : Motion, callable, float or str
+        As for :class:`Driving`: a :class:`Signal`, a :class:`FunctionMotion` (give its
+        derivatives for exact speeds: a constant speed ``w`` is
+        ``FunctionMotion(lambda t: w * t, lambda t: w + 0 * t, lambda t: 0 * t)``), a
+        callable, a constant or the name of an input.
+
+    Notes
+    -----
+    The angle is ``atan2(n2_i . n1_j, n1_i . n1_j)`` with ``n1, n2`` the perpendiculars of
+    the axis fixed in each body at the reference configuration; its Jacobian and quadratic
+    velocity term follow from those of the two ``dot1`` primitives it combines (a third
+    primitive, row type 2 of the kernel).
+    """
+
+    kind = "joint_driver"
+    n_equations = 1
+
+    @_tidy_messages
+    def __init__(self, joint: Joint, motion, *, name: str | None = None):
+        if not isinstance(joint, (Revolute, Cylindrical, Prismatic)):
+            raise InputError(
+                "`joint` of a JointDriver must be a Revolute, Cylindrical or Prismatic joint, "
+                f"got {joint!r}")
+        super().__init__(joint.body_i, joint.body_j, name or f"driver_{joint.name}")
+        self.joint = joint
+        self.mode = "translation" if isinstance(joint, Prismatic) else "angle"
+        self.point = joint.point.copy()
+        self.axis = joint.axis.copy()
+        self.motion: Motion | str = as_motion(f"motion` of joint '{self.name}' `", motion)
+
+
+# ---------------------------------------------------------------------------------------
+# compiled force laws and loads
+# ---------------------------------------------------------------------------------------
+class AppliedLoad(ForceElement):
+    """A force and a torque on one body, constant or scaled by a function of time.
+
+    ``F(t) = scale(t) force`` applied at ``point`` and ``T(t) = scale(t) torque``, in world
+    axes (``follower=False``) or in the body's axes (``follower=True``: they turn with the
+    body). Compiled (``method="rk4-numba"`` keeps its speed); for a load that depends on
+    the motion in another way use :class:`Actuator` (a Python callable: numpy path, slow).
+
+    Parameters
+    ----------
+    body : Body
+    point : array_like, shape (3,)
+        Point of application, world coordinates at the reference configuration [m].
+    force, torque : array_like, shape (3,)
+        [N] and [N m]; zero by default.
+    scale : Motion, callable, float or str, optional
+        A :class:`Signal` (a tabulated history, per sample if it has rows), a
+        :class:`FunctionMotion`, a callable ``f(t)``, a number or the name of an input;
+        1 by default.
+    follower : bool
+        Whether ``force`` and ``torque`` are body-fixed vectors (given at the reference
+        configuration).
+    """
+
+    kind = "load"
+
+    @_tidy_messages
+    def __init__(self, body: Body, point, *, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0),
+                 scale=1.0, follower: bool = False, name: str | None = None):
+        if not isinstance(body, Body):
+            raise InputError(f"`body` of an applied load must be a Body, got {body!r}")
+        self.body_i = body
+        self.body_j = body
+        self.name = name or f"load_{body.name}"
+        self.point = check_vector(f"point` of element '{self.name}' `", point)
+        self.force = check_vector(f"force` of element '{self.name}' `", force)
+        self.torque = check_vector(f"torque` of element '{self.name}' `", torque)
+        self.scale: Motion | str = as_motion(f"scale` of element '{self.name}' `", scale)
+        self.follower = bool(follower)
+
+
+class NonlinearSpringDamper(ForceElement):
+    """Point-to-point element with force laws given as data (compiled).
+
+    The tension (positive pulls the points together) is ``spring(l - rest_length) +
+    damper(dl/dt)``, each law a :class:`~robustmbs.multibody.Polynomial` (progressive
+    spring), a :class:`~robustmbs.multibody.Tabulated` curve (measured damper
+    force-velocity or spring force-deflection, monotone cubic), a
+    :class:`~robustmbs.multibody.BumpStop` (one-sided) or a number (linear). Several
+    spring laws add (``spring=[main, bump_stop, rebound_stop]``). The stored energy is the
+    integral of the spring laws; the damper's power is ``-damper(dl/dt) dl/dt``.
+
+    Parameters
+    ----------
+    spring, damper : Law, float, or list of them, optional
+    rest_length : float, optional
+        [m]; default the distance at the reference configuration.
+    """
+
+    kind = "nonlinear_spring_damper"
+
+    @_tidy_messages
+    def __init__(self, body_i: Body, point_i, body_j: Body, point_j, *, spring=None,
+                 damper=None, rest_length: float | None = None, name: str | None = None):
+        super().__init__(body_i, body_j, name)
+        self.point_i = check_vector(f"point_i` of element '{self.name}' `", point_i)
+        self.point_j = check_vector(f"point_j` of element '{self.name}' `", point_j)
+        l0 = float(np.linalg.norm(self.point_j - self.point_i))
+        if l0 < 1e-9:
+            raise InputError(
+                f"element '{self.name}': `point_i` and `point_j` coincide; a point-to-point "
+                "element needs a non-zero length")
+        self.rest_length = l0 if rest_length is None else check_nonnegative(
+            f"rest_length` of element '{self.name}' `", rest_length, "m")
+        self.springs = _laws(f"spring` of element '{self.name}' `", spring)
+        self.dampers = _laws(f"damper` of element '{self.name}' `", damper)
+
+
+class TorsionalSpringDamper(ForceElement):
+    """Torsional spring-damper about the axis of a revolute (or cylindrical) joint.
+
+    The torque on body j about the joint's axis is ``-(spring(theta - rest_angle) +
+    damper(dtheta/dt))`` and the opposite one acts on body i, with ``theta`` the joint's
+    relative angle (zero at the reference configuration, in (-pi, pi]: a spring wound more
+    than half a turn would jump; keep ``|theta - rest_angle| < pi``).
+
+    Parameters
+    ----------
+    joint : Revolute or Cylindrical
+    spring, damper : Law, float, or list of them, optional
+        [N m/rad ...], [N m s/rad ...].
+    rest_angle : float
+        [rad].
+    """
+
+    kind = "torsional_spring_damper"
+
+    @_tidy_messages
+    def __init__(self, joint: Joint, *, spring=None, damper=None, rest_angle: float = 0.0,
+                 name: str | None = None):
+        if not isinstance(joint, (Revolute, Cylindrical)):
+            raise InputError(
+                "`joint` of a TorsionalSpringDamper must be a Revolute or Cylindrical joint, "
+                f"got {joint!r}")
+        super().__init__(joint.body_i, joint.body_j, name or f"torsion_{joint.name}")
+        self.joint = joint
+        self.axis = joint.axis.copy()
+        self.rest_angle = float(rest_angle)
+        if not np.isfinite(self.rest_angle):
+            raise InputError(f"`rest_angle` of element '{self.name}' must be finite, got "
+                             f"{rest_angle!r}")
+        self.springs = _laws(f"spring` of element '{self.name}' `", spring)
+        self.dampers = _laws(f"damper` of element '{self.name}' `", damper)
+
+
+def _laws(name: str, value) -> list[Law]:
+    if value is None:
+        return []
+    items = value if isinstance(value, (list, tuple)) else [value]
+    return [as_law(name, v) for v in items]

@@ -78,6 +78,7 @@ import numba
 import numpy as np
 
 from robustmbs.errors import ModelError
+from robustmbs.multibody._laws import pack_laws
 from robustmbs.multibody._rotations import quat_from_matrix
 
 __all__ = ["integrate_rk4", "kinematics_numba", "unsupported_reason"]
@@ -382,6 +383,31 @@ def _row(typ, al_, bl_, si_, sj_, k, rA, RA, vA, WA, i, j, cc):
             cc[0, 3 + m] = axb[m]
             cc[1, 3 + m] = -axb[m]
         return phi, quad
+    if typ == 2:  # angle (JointDriver of a revolute joint): atan2(c_i . b_j, a_i . b_j)
+        a = _mvi(RA, i, al)
+        b = _mvi(RA, j, _g3(bl_, k))
+        c = _mvi(RA, i, _g3(si_, k))
+        x = _dot(a, b)
+        y = _dot(c, b)
+        rho2 = x * x + y * y
+        axb = _cross(a, b)
+        cxb = _cross(c, b)
+        dW = _sub(Wi_, Wj_)
+        xd = _dot(axb, dW)
+        yd = _dot(cxb, dW)
+        wa = _cross(Wi_, a)
+        wb = _cross(Wj_, b)
+        wc = _cross(Wi_, c)
+        qx = _dot(_cross(Wi_, wa), b) + 2 * _dot(wa, wb) + _dot(a, _cross(Wj_, wb))
+        qy = _dot(_cross(Wi_, wc), b) + 2 * _dot(wc, wb) + _dot(c, _cross(Wj_, wb))
+        quad = (x * qy - y * qx) / rho2 - 2 * (x * xd + y * yd) * (x * yd - y * xd) / (rho2 * rho2)
+        for m in range(3):
+            gm = (x * cxb[m] - y * axb[m]) / rho2
+            cc[0, m] = 0.0
+            cc[1, m] = 0.0
+            cc[0, 3 + m] = gm
+            cc[1, 3 + m] = -gm
+        return math.atan2(y, x), quad
     # dot2: a_i . (P_j - P_i) = f(t)
     a2 = _mvi(RA, i, al)
     swi = _mvi(RA, i, _g3(si_, k))
@@ -589,12 +615,58 @@ def _fill(nd, r, p, v, w, kin, rA, RA, vA, WA):
 
 
 @numba.njit(**_JIT_LOOP)
-def _forces(nd, IN, FE, rA, RA, vA, WA, F, T):
-    """World forces at the centres of mass and torques about them (BoundModel.forces)."""
+def _law(LW, q, x):
+    """Value of law ``q`` of the law table at ``x`` (``_laws.Law.value``, its oracle)."""
+    kind, par, off, cnt, X, Y, M = LW
+    kd = kind[q]
+    if kd == 0:  # polynomial c1 x + c2 x|x| + c3 x^3
+        return par[q, 0] * x + par[q, 1] * x * abs(x) + par[q, 2] * x * x * x
+    if kd == 2:  # bump stop: sign, clearance, stiffness, exponent
+        pen = par[q, 0] * x - par[q, 1]
+        if pen <= 0.0:
+            return 0.0
+        return par[q, 0] * par[q, 2] * pen ** par[q, 3]
+    o, n = off[q], cnt[q]
+    if x < X[o]:
+        return Y[o] + M[o] * (x - X[o])
+    if x > X[o + n - 1]:
+        return Y[o + n - 1] + M[o + n - 1] * (x - X[o + n - 1])
+    lo, hi = 0, n - 1  # largest k with X[k] <= x, at most n - 2
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if X[o + mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    k = o + lo
+    h = X[k + 1] - X[k]
+    t = (x - X[k]) / h
+    u = 1.0 - t
+    return ((1 + 2 * t) * u * u * Y[k] + t * u * u * h * M[k] + t * t * (3 - 2 * t) * Y[k + 1]
+            + t * t * (t - 1) * h * M[k + 1])
+
+
+@numba.njit(**_JIT_LOOP)
+def _law_sum(LW, q0, q1, x):
+    s = 0.0
+    for q in range(q0, q1):
+        s += _law(LW, q, x)
+    return s
+
+
+@numba.njit(**_JIT_LOOP)
+def _forces(nd, IN, FE, rA, RA, vA, WA, F, T, f):
+    """World forces at the centres of mass and torques about them (BoundModel.forces);
+    ``f`` the drive row, whose columns after the drivers' are the loads' time functions."""
     m, _, _, g = IN
     (sp_i, sp_j, sp_si, sp_sj, sp_k, sp_c, sp_l0,
      ca_i, ca_j, ca_f, ca_si, ca_sj, ca_k, ca_c, ca_d0,
-     bu_i, bu_j, bu_si, bu_sj, bu_K, bu_C, bu_R0, Rrel, dR) = FE
+     bu_i, bu_j, bu_si, bu_sj, bu_K, bu_C, bu_R0, Rrel, dR,
+     ld_b, ld_s, ld_F, ld_T, ld_fol, ld_col,
+     nl_i, nl_j, nl_si, nl_sj, nl_l0, nl_L,
+     to_i, to_j, to_a, to_b, to_c, to_th0, to_L,
+     lw_kind, lw_par, lw_off, lw_cnt, lw_x, lw_y, lw_m) = FE
+    LW = (lw_kind, lw_par, lw_off, lw_cnt, lw_x, lw_y, lw_m)
     F[:] = 0.0
     T[:] = 0.0
     for b in range(nd):
@@ -673,6 +745,57 @@ def _forces(nd, IN, FE, rA, RA, vA, WA, F, T):
             _acci(F, j, fj)
             _acci(T, j, _cross(swj, fj))
             _acci(T, j, tj)
+    for e in range(ld_b.shape[0]):
+        b = ld_b[e]
+        sc = f[ld_col[e]]
+        if ld_fol[e]:
+            Fv = _sc(sc, _mvi(RA, b, _g3(ld_F, e)))
+            Tv = _sc(sc, _mvi(RA, b, _g3(ld_T, e)))
+        else:
+            Fv = _sc(sc, _g3(ld_F, e))
+            Tv = _sc(sc, _g3(ld_T, e))
+        if b < nd:
+            sw = _mvi(RA, b, _g3(ld_s, e))
+            _acci(F, b, Fv)
+            _acci(T, b, _cross(sw, Fv))
+            _acci(T, b, Tv)
+    for e in range(nl_i.shape[0]):
+        i, j = nl_i[e], nl_j[e]
+        swi = _mvi(RA, i, _g3(nl_si, e))
+        swj = _mvi(RA, j, _g3(nl_sj, e))
+        d = _sub(_add(_g3(rA, j), swj), _add(_g3(rA, i), swi))
+        vi = _add(_g3(vA, i), _cross(_g3(WA, i), swi))
+        vj = _add(_g3(vA, j), _cross(_g3(WA, j), swj))
+        ln = math.sqrt(_dot(d, d))
+        u = _sc(1.0 / max(ln, 1e-300), d)
+        rate = _dot(u, _sub(vj, vi))
+        ten = (_law_sum(LW, nl_L[e, 0], nl_L[e, 1], ln - nl_l0[e])
+               + _law_sum(LW, nl_L[e, 1], nl_L[e, 2], rate))
+        fj = _sc(-ten, u)
+        if i < nd:
+            _acci(F, i, _sc(-1.0, fj))
+            _acci(T, i, _cross(swi, _sc(-1.0, fj)))
+        if j < nd:
+            _acci(F, j, fj)
+            _acci(T, j, _cross(swj, fj))
+    for e in range(to_i.shape[0]):
+        i, j = to_i[e], to_j[e]
+        a = _mvi(RA, i, _g3(to_a, e))
+        c = _mvi(RA, i, _g3(to_c, e))
+        b = _mvi(RA, j, _g3(to_b, e))
+        x = _dot(a, b)
+        y = _dot(c, b)
+        rho2 = x * x + y * y
+        gv = _sc(1.0 / rho2, _sub(_sc(x, _cross(c, b)), _sc(y, _cross(a, b))))
+        th = (math.atan2(y, x) - to_th0[e] + math.pi) % (2 * math.pi) - math.pi
+        rate = _dot(gv, _sub(_g3(WA, i), _g3(WA, j)))
+        tau = (_law_sum(LW, to_L[e, 0], to_L[e, 1], th)
+               + _law_sum(LW, to_L[e, 1], to_L[e, 2], rate))
+        tj = _sc(tau, gv)
+        if i < nd:
+            _acci(T, i, _sc(-1.0, tj))
+        if j < nd:
+            _acci(T, j, tj)
 
 
 @numba.njit(**_JIT_LOOP)
@@ -688,6 +811,8 @@ def _cterms(nd, nb, CN, kin, rA, RA, vA, WA, f, df, ddf, Cb, Cbod, phi, gam, vrh
         dk = drv[k]
         if dk >= 0:
             phi[k] = ph - f[dk]
+            if typ[k] == 2:  # an angle's error, wrapped to [-pi, pi)
+                phi[k] = (phi[k] + math.pi) % (2 * math.pi) - math.pi
             g_ = -quad + ddf[dk]
             vr = df[dk]
         else:
@@ -781,7 +906,7 @@ def _accelerations(nd, nb, IN, CN, FE, r, p, v, w, kin, f, df, ddf, wk, acc, lam
     m, J, Jinv, _ = IN
     nr = phi.shape[0]
     _fill(nd, r, p, v, w, kin, rA, RA, vA, WA)
-    _forces(nd, IN, FE, rA, RA, vA, WA, F, T)
+    _forces(nd, IN, FE, rA, RA, vA, WA, F, T, f)
     for b in range(nd):
         wb = _g3(w, b)
         Tb = _mtvi(RA, b, _g3(T, b))
@@ -1044,7 +1169,10 @@ def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, 
     ktyp, kbi, kbj, kdrv, kka, kkb, ksi, ksj, kref_r, kref_p = KN
     (sp_i, sp_j, sp_si, sp_sj, sp_k, sp_c, sp_l0,
      ca_i, ca_j, ca_f, ca_si, ca_sj, ca_k, ca_c, ca_d0,
-     bu_i, bu_j, bu_si, bu_sj, bu_K, bu_C, bu_R0) = FE
+     bu_i, bu_j, bu_si, bu_sj, bu_K, bu_C, bu_R0) = FE[:22]
+    (ld_b, ld_s, ld_F, ld_T, ld_fol, ld_col, nl_i, nl_j, nl_si, nl_sj, nl_l0, nl_L,
+     to_i, to_j, to_a, to_b, to_c, to_th0, to_L) = FE[22:41]
+    LW = FE[41:]
     # thread-private copies of the shared tables: with reference counting in the loop,
     # sharing them between threads made the cache lines bounce (measured); the loop no longer
     # counts references, and the copies (a few hundred bytes) keep the tables thread-local
@@ -1072,9 +1200,12 @@ def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, 
             s = order[q]
             INs = (m[s], J[s], Jinv[s], g)
             CNs = (ctyp, cbi, cbj, cdrv, ca[s], cb[s], csi[s], csj[s])
-            FEs = (sp_i, sp_j, sp_si[s], sp_sj[s], sp_k[s], sp_c[s], sp_l0[s],
+            FEs = (sp_i, sp_j, sp_si[s], sp_sj[s], sp_k[s], sp_c[s], sp_l0[s],  # noqa: RUF005
                    ca_i, ca_j, ca_f, ca_si[s], ca_sj[s], ca_k[s], ca_c[s], ca_d0,
-                   bu_i, bu_j, bu_si[s], bu_sj[s], bu_K[s], bu_C[s], bu_R0, Rrel, dR)
+                   bu_i, bu_j, bu_si[s], bu_sj[s], bu_K[s], bu_C[s], bu_R0, Rrel, dR,
+                   ld_b, ld_s[s], ld_F, ld_T, ld_fol, ld_col,
+                   nl_i, nl_j, nl_si[s], nl_sj[s], nl_l0, nl_L,
+                   to_i, to_j, to_a[s], to_b[s], to_c[s], to_th0, to_L) + LW
             _sample_chunk(nd, nb, INs, CNs, FEs, r[s], p[s], v[s], w[s], acc[s], step0, nc, h,
                           f[s], df[s], ddf[s], tab, kfail, save_every, saved, pt_b, pt_s[s],
                           o_r[s], o_p[s], o_v[s], o_w[s], o_a[s], o_dw[s], o_ppos[s],
@@ -1243,7 +1374,10 @@ def _fd_batch(s0, s1, job, nd, nb, IN, CN, KN, FE, st0, N, drv, num, pts, out, C
     ktyp, kbi, kbj, kdrv, kka, kkb, ksi, ksj, kref_r, kref_p = KN
     (sp_i, sp_j, sp_si, sp_sj, sp_k, sp_c, sp_l0,
      ca_i, ca_j, ca_f, ca_si, ca_sj, ca_k, ca_c, ca_d0,
-     bu_i, bu_j, bu_si, bu_sj, bu_K, bu_C, bu_R0) = FE
+     bu_i, bu_j, bu_si, bu_sj, bu_K, bu_C, bu_R0) = FE[:22]
+    (ld_b, ld_s, ld_F, ld_T, ld_fol, ld_col, nl_i, nl_j, nl_si, nl_sj, nl_l0, nl_L,
+     to_i, to_j, to_a, to_b, to_c, to_th0, to_L) = FE[22:41]
+    LW = FE[41:]
     R0, P0, V0, W0 = st0
     F0, DF0, DDF0 = drv
     eps, tol, ptol, scale = num
@@ -1270,9 +1404,12 @@ def _fd_batch(s0, s1, job, nd, nb, IN, CN, KN, FE, st0, N, drv, num, pts, out, C
         INs = (m[s], J[s], Jinv[s], g)
         CNs = (ctyp, cbi, cbj, cdrv, ca[s], cb[s], csi[s], csj[s])
         KNs = (ktyp, kbi, kbj, kdrv, kka[s], kkb[s], ksi[s], ksj[s], kref_r, kref_p)
-        FEs = (sp_i, sp_j, sp_si[s], sp_sj[s], sp_k[s], sp_c[s], sp_l0[s],
+        FEs = (sp_i, sp_j, sp_si[s], sp_sj[s], sp_k[s], sp_c[s], sp_l0[s],  # noqa: RUF005
                ca_i, ca_j, ca_f, ca_si[s], ca_sj[s], ca_k[s], ca_c[s], ca_d0,
-               bu_i, bu_j, bu_si[s], bu_sj[s], bu_K[s], bu_C[s], bu_R0, Rrel, dR)
+               bu_i, bu_j, bu_si[s], bu_sj[s], bu_K[s], bu_C[s], bu_R0, Rrel, dR,
+               ld_b, ld_s[s], ld_F, ld_T, ld_fol, ld_col,
+               nl_i, nl_j, nl_si[s], nl_sj[s], nl_l0, nl_L,
+               to_i, to_j, to_a[s], to_b[s], to_c[s], to_th0, to_L) + LW
         r0, p0, v0, w0, Ns = R0[s], P0[s], V0[s], W0[s], N[s]
         f0, df0, ddf0, pt_s = F0[s], DF0[s], DDF0[s], PT_S[s]
         Kh, Ch, Bh, Dz, Dv, Du = KH[s], CH[s], BH[s], DZ[s], DV[s], DU[s]
@@ -1427,10 +1564,12 @@ def unsupported_reason(bm, *, energies: bool = False) -> str | None:
     if getattr(asm, "frictions", None):
         return (f"joint friction {asm.frictions[0].name!r} depends on the reactions (solved by "
                 "the numpy path's fixed point)")
-    compiled = len(asm.springs) + len(asm.cartesians) + len(asm.bushings)
+    compiled = (len(asm.springs) + len(asm.cartesians) + len(asm.bushings) + len(asm.loads)
+                + len(asm.nonlinear) + len(asm.torsions))
     others = len(asm.actuators) + len(asm.p2p)
     if compiled + others != len(asm.model.forces):
-        known = (*asm.springs, *asm.cartesians, *asm.bushings, *asm.actuators, *asm.p2p)
+        known = (*asm.springs, *asm.cartesians, *asm.bushings, *asm.actuators, *asm.p2p,
+                 *asm.loads, *asm.nonlinear, *asm.torsions)
         new = [f for f in asm.model.forces if not any(f is k for k in known)]
         return f"force element {new[0].name!r} ({type(new[0]).__name__}) has no compiled form"
     if asm.actuators:
@@ -1472,9 +1611,12 @@ def _row_tables(bm, rows: np.ndarray):
     si = np.zeros((S, n, 3))
     sj = np.zeros((S, n, 3))
     typ = (flat >= n1).astype(np.int64)
+    typ[asm.row_angle[flat]] = 2  # angle rows: a, b and c (in the s_i slot)
     for k, rr in enumerate(flat):  # assembly-time tables, not the time loop
         if rr < n1:
             a[:, k], b[:, k] = p1.a[:, rr], p1.b[:, rr]
+            if asm.row_angle[rr]:
+                si[:, k] = p1.c[:, rr]
         else:
             q = rr - n1
             a[:, k], si[:, k], sj[:, k] = p2.a[:, q], p2.si[:, q], p2.sj[:, q]
@@ -1507,7 +1649,39 @@ def _pack(bm):
           _i64(bm.bu_i), _i64(bm.bu_j), _f64(bm.bu_si), _f64(bm.bu_sj),
           _f64(bm.bu_k.reshape(S, -1, 6, 6)), _f64(bm.bu_c.reshape(S, -1, 6, 6)),
           _f64(bm.bu_Rrel0 if nbu else np.zeros((0, 3, 3))))
+    FE = FE + _pack_laws(bm)
     return IN, CN, KN, FE
+
+
+def _pack_laws(bm):
+    """The kernel's tables of applied loads, nonlinear and torsional elements and laws."""
+    asm = bm.asm
+    S = bm.n_samples
+    laws = []
+
+    def ranges(elements):
+        out = np.zeros((len(elements), 3), dtype=np.int64)
+        for e, el in enumerate(elements):
+            out[e, 0] = len(laws)
+            laws.extend(el.springs)
+            out[e, 1] = len(laws)
+            laws.extend(el.dampers)
+            out[e, 2] = len(laws)
+        return out
+
+    nl_L = ranges(asm.nonlinear)
+    to_L = ranges(asm.torsions)
+    nld = len(asm.loads)
+    LD = (_i64(bm.ld_b), _f64(bm.ld_s.reshape(S, -1, 3)), _f64(bm.ld_F.reshape(-1, 3)),
+          _f64(bm.ld_T.reshape(-1, 3)), _i64(bm.ld_follow.astype(np.int64)),
+          _i64(len(asm.drivers) + np.arange(nld)))
+    NL = (_i64(bm.nl_i), _i64(bm.nl_j), _f64(bm.nl_si.reshape(S, -1, 3)),
+          _f64(bm.nl_sj.reshape(S, -1, 3)), _f64(bm.nl_l0), _i64(nl_L))
+    TO = (_i64(bm.to_i), _i64(bm.to_j), _f64(bm.to_a), _f64(bm.to_b), _f64(bm.to_c),
+          _f64(bm.to_th0), _i64(to_L))
+    kind, par, off, cnt, x, y, m = pack_laws(laws)
+    LW = (_i64(kind), _f64(par.reshape(-1, 4)), _i64(off), _i64(cnt), _f64(x), _f64(y), _f64(m))
+    return LD + NL + TO + LW
 
 
 def _drive_arrays(bm, tt):
