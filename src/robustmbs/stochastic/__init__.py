@@ -79,6 +79,13 @@ from robustmbs.stochastic._seeds import (
     sample_generators,
     sample_seed_sequence,
 )
+from robustmbs.stochastic._sensitivity import (
+    PickFreezeDesign,
+    SobolIndices,
+    germ_groups,
+    pick_freeze_germs,
+    sobol_indices,
+)
 from robustmbs.stochastic._variables import (
     Deterministic,
     Gamma,
@@ -112,6 +119,7 @@ __all__ = [
     "MultiFidelityEstimate",
     "NullProgress",
     "ParameterSpace",
+    "PickFreezeDesign",
     "ProcessExecutor",
     "Progress",
     "RandomDirection",
@@ -125,6 +133,7 @@ __all__ = [
     "SampleStatus",
     "Sampler",
     "SerialExecutor",
+    "SobolIndices",
     "SobolSampler",
     "StoppingRule",
     "TruncatedNormal",
@@ -132,6 +141,7 @@ __all__ = [
     "convergence_curve",
     "covariance_estimate",
     "estimate_dispersion",
+    "germ_groups",
     "is_realisable",
     "load_monte_carlo",
     "make_executor",
@@ -140,6 +150,7 @@ __all__ = [
     "multifidelity_mean",
     "multifidelity_variance",
     "pdf_estimate",
+    "pick_freeze_germs",
     "quantile_estimate",
     "road_tracks",
     "run_monte_carlo",
@@ -148,6 +159,7 @@ __all__ = [
     "sample_seed_sequence",
     "sg_plus",
     "sg_plus_transform",
+    "sobol_indices",
     "synthesis_frequencies",
     "synthesize",
     "variance_estimate",
