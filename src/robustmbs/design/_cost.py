@@ -327,10 +327,14 @@ def robust_cost(
     squares and right-skewed (an exponential law when ``g*`` is the mean of two normal
     components), and Student's interval on it covers 0.92 at n = 16 and 0.93 at n = 50,
     missing mostly below the truth. The interval is therefore Hall's skewness-corrected t
-    interval [2]_ (``mean_estimate(Y, method="hall")``), measured by
-    benchmarks/bench_coverage.py within 1.5 points of the nominal level at n = 16, 50 and
-    200, and equal to Student's when ``Y`` is symmetric. :func:`paired_difference` uses the
-    same rule on ``Y(a) - Y(b)``.
+    interval [2]_ (``mean_estimate(Y, method="hall")``), equal to Student's when ``Y`` is
+    symmetric. Measured by benchmarks/bench_coverage.py at n = 16, 50, 200 (4000
+    replications, ``g*`` one standard deviation below the mean of two components): 0.945-0.957
+    for normal ``G`` (Student: 0.924 at n = 16), 0.932-0.950 for Gamma(4) and 0.920-0.936
+    for lognormal(0, 0.5) ``G`` (Student: 0.893 and 0.862 at n = 16).
+    :func:`paired_difference` uses the same rule on ``Y(a) - Y(b)``, which holds for normal
+    ``G`` (0.951-0.955) but not at n = 16 under skew (0.895 for Gamma(4), 0.844 for
+    lognormal ``G``; 0.93-0.94 at n = 200).
 
     ``mean_G`` is :func:`~robustmbs.stochastic.mean_estimate` (Student t) and ``var_G``
     :func:`~robustmbs.stochastic.variance_estimate` (Bonett's log-scale interval [3]_, with

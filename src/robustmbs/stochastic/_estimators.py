@@ -353,9 +353,10 @@ def mean_estimate(x: ArrayLike, confidence: float = 0.95, *, method: MeanMethod 
     ``g^{-1}(x) = ((1 + 3 a (x - a / 2))^{1/3} - 1) / a``, and the interval is
     ``[xbar - stderr g^{-1}(t_q), xbar - stderr g^{-1}(-t_q)]`` (Student's quantile, as
     Zhou & Dinh [3]_ recommend for small n). It reduces to the t interval when
-    ``gamma_hat = 0``. Measured by benchmarks/bench_coverage.py: within 1.5 points of 0.95
-    at n = 16, 50, 200 for normal, Gamma, lognormal and robust-cost samples, where the t
-    interval covers 0.92-0.93 at n = 16 under skew.
+    ``gamma_hat = 0``. Measured by benchmarks/bench_coverage.py (4000 replications) on
+    robust-cost samples ``Y`` of normal ``G``: 0.945-0.957 at n = 16, 50, 200 where the t
+    interval covers 0.924 at n = 16; of Gamma(4) ``G``: 0.932-0.950 (t: 0.893-0.940); of
+    lognormal(0, 0.5) ``G``: 0.920-0.936 (t: 0.862-0.927).
 
     References
     ----------
@@ -414,7 +415,7 @@ def variance_estimate(
 
     "chi2": ``(n - 1) s^2 / sigma^2 ~ chi^2_{n-1}`` for normal samples gives the exact
     interval ``[(n-1) s^2 / chi^2_{n-1}(1 - alpha/2), (n-1) s^2 / chi^2_{n-1}(alpha/2)]``;
-    under excess kurtosis it undercovers at every n (0.86 for Gamma(4) samples at n = 200).
+    under excess kurtosis it undercovers at every n (0.87 for Gamma(4) samples at n = 200).
 
     "bonett" [2]_: on the log scale, where the law of ``s^2`` is nearly symmetric,
 
@@ -424,11 +425,11 @@ def variance_estimate(
 
     ``m`` the mean trimmed by ``floor(n / (2 sqrt(n - 4)))`` samples at each end (the
     trimming and ``c`` correct the small-sample bias of the kurtosis estimate and of the
-    log). The former symmetric interval ``s^2 -/+ z stderr`` covered 0.83 at n = 16 for
-    normal samples; measured by benchmarks/bench_coverage.py, Bonett's covers 0.94-0.95 at
-    n = 16, 50 and 200 for normal samples, 0.93-0.94 for Gamma(4) and 0.89-0.91 for
-    lognormal(0, 0.5) (the chi-square interval: 0.89 and 0.70-0.80). It is conservative for
-    n < 10 (0.99 at n = 5). Below n = 5 (no trimming rule) or for ``n <= z + 1`` the
+    log). Measured by benchmarks/bench_coverage.py (4000 replications, n = 16, 50, 200):
+    Bonett's covers 0.942-0.946 for normal samples, 0.922-0.946 for Gamma(4) and
+    0.881-0.918 for lognormal(0, 0.5); the chi-square interval 0.945-0.953, 0.871-0.897 and
+    0.698-0.790; the former symmetric ``s^2 -/+ z stderr`` 0.836-0.938, 0.767-0.921 and
+    0.682-0.879. It is conservative for n < 10 (0.99 at n = 5). Below n = 5 (no trimming rule) or for ``n <= z + 1`` the
     normal-theory interval is used.
 
     References
