@@ -25,7 +25,9 @@ from robustmbs.stochastic import (
     covariance_estimate,
     mean_estimate,
     pdf_estimate,
+    precision_reached,
     quantile_estimate,
+    relative_half_width,
     variance_estimate,
 )
 
@@ -353,3 +355,25 @@ def test_bad_quantile_pdf_and_curve_arguments_are_refused():
         convergence_curve(x, 1)
     with pytest.raises(InputError, match=r"`stat` must be one of \['mean', 'variance'\]"):
         convergence_curve(x, stat="median")
+
+
+def test_relative_half_width_and_the_stopping_rule_on_any_estimator():
+    from robustmbs.design import robust_cost
+
+    e = Estimate(np.array([2.0, 0.0, 1.0]), 0.0, np.array([1.5, 0.0, 0.5]),
+                 np.array([2.7, 0.0, 1.5]), 10, 0.95)
+    np.testing.assert_allclose(relative_half_width(e), [0.3, 0.0, 0.5])
+    assert not precision_reached(e, 0.4) and precision_reached(e, 0.5)
+    # The variance's asymmetric interval: its own width, not z * stderr.
+    x = np.random.default_rng(12).normal(5.0, 1.0, size=(200, 1))
+    v = variance_estimate(x[:, 0])
+    assert relative_half_width(v) == pytest.approx((v.ci_high - v.ci_low) / (2 * v.value), rel=1e-14)
+    c = robust_cost(x, [0.0])
+    assert relative_half_width(c) == pytest.approx((c.ci_high - c.ci_low) / (2 * c.value), rel=1e-14)
+    assert precision_reached(c, 0.06) and not precision_reached(v, 0.06)
+    nan = robust_cost(np.array([[1.0]]), [0.0])
+    assert not precision_reached(nan, 10.0)
+    with pytest.raises(InputError, match=r"`target` must be > 0"):
+        precision_reached(e, 0.0)
+    with pytest.raises(InputError, match=r"`estimate` must have value, ci_low and ci_high"):
+        relative_half_width(1.0)

@@ -14,7 +14,9 @@ from robustmbs.stochastic._estimators import (
     covariance_estimate,
     mean_estimate,
     pdf_estimate,
+    precision_reached,
     quantile_estimate,
+    relative_half_width,
     variance_estimate,
 )
 from robustmbs.stochastic._executors import (
@@ -151,7 +153,9 @@ __all__ = [
     "multifidelity_variance",
     "pdf_estimate",
     "pick_freeze_germs",
+    "precision_reached",
     "quantile_estimate",
+    "relative_half_width",
     "road_tracks",
     "run_monte_carlo",
     "sample_generator",

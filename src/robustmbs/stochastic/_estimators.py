@@ -17,7 +17,7 @@ import numpy as np
 from scipy import stats
 
 from robustmbs._typing import ArrayLike, FloatArray, IntArray
-from robustmbs._validation import as_finite_array, check_count, check_in_range
+from robustmbs._validation import as_finite_array, check_count, check_in_range, check_positive
 from robustmbs.errors import InputError
 
 __all__ = [
@@ -28,7 +28,9 @@ __all__ = [
     "mean_arrays",
     "mean_estimate",
     "pdf_estimate",
+    "precision_reached",
     "quantile_estimate",
+    "relative_half_width",
     "variance_arrays",
     "variance_estimate",
 ]
@@ -717,3 +719,69 @@ def convergence_curve(
         return np.stack([np.asarray(getattr(e, field), dtype=float) for e in ests])
 
     return ConvergenceCurve(ns, stack("value"), stack("stderr"), stack("ci_low"), stack("ci_high"), c, stat)
+
+
+def relative_half_width(estimate: Any) -> float | FloatArray:
+    """Half the interval's width over the estimate's magnitude, ``(ci_high - ci_low) / (2 |value|)``.
+
+    Parameters
+    ----------
+    estimate : Estimate, CostEstimate, MultiFidelityEstimate or any object with
+        ``value``, ``ci_low`` and ``ci_high`` (floats or arrays of one shape).
+
+    Returns
+    -------
+    float or ndarray
+        Shape of ``value``; 0 where the interval is a point, inf where only ``value`` is 0,
+        NaN where the interval is undefined (too few samples).
+
+    Examples
+    --------
+    >>> round(relative_half_width(Estimate(2.0, 0.1, 1.8, 2.3, 100, 0.95)), 12)
+    0.125
+    """
+    try:
+        v = np.asarray(estimate.value, dtype=float)
+        w = 0.5 * (np.asarray(estimate.ci_high, dtype=float) - np.asarray(estimate.ci_low, dtype=float))
+    except AttributeError:
+        raise InputError(
+            f"`estimate` must have value, ci_low and ci_high (an Estimate), got {type(estimate).__name__}"
+        ) from None
+    with np.errstate(invalid="ignore"):
+        out = np.where(np.isnan(w), np.nan, relative_stderr(np.where(np.isnan(w), 0.0, w), v))
+    return _scalar(out)
+
+
+def precision_reached(estimate: Any, target: float) -> bool:
+    """Whether every component's relative half-width is at most ``target`` (a stopping rule).
+
+    Parameters
+    ----------
+    estimate : object with ``value``, ``ci_low``, ``ci_high``
+        See :func:`relative_half_width`: a mean, a variance (its asymmetric interval), the
+        robust cost D, a multi-fidelity estimate.
+    target : float
+        Largest acceptable ``(ci_high - ci_low) / (2 |value|)``, > 0 (e.g. 0.05 for +/- 5 %).
+
+    Returns
+    -------
+    bool
+        False while any component's interval is undefined (NaN).
+
+    Notes
+    -----
+    Testing the interval's width, not the standard error, is what makes the rule apply to
+    any published estimator, the variance's asymmetric interval included. Checked after
+    every block of samples, the rule stops a run early with a probability of a too-wide
+    final interval that grows with the number of looks; a minimum number of samples
+    (e.g. :class:`~robustmbs.stochastic.StoppingRule`'s ``min_samples``) keeps it small.
+
+    Examples
+    --------
+    >>> x = np.random.default_rng(0).normal(10.0, 1.0, size=400)
+    >>> precision_reached(mean_estimate(x), 0.05), precision_reached(variance_estimate(x), 0.05)
+    (True, False)
+    """
+    t = check_positive("target", target)
+    r = np.asarray(relative_half_width(estimate), dtype=float)
+    return bool(np.all(r <= t))
