@@ -30,6 +30,30 @@ Methods
     smooth problems where a fixed step would be wasteful. The batch is one ODE system to
     solve_ivp, so its samples share the step sizes: a sample's result depends on its batch
     within ``rtol``/``atol`` (the fixed-step methods treat every sample on its own).
+
+Guards
+------
+A sample whose integration is unstable or inaccurate at its step fails (a status and a
+message that says what to change), it is never returned as a number (``guard=True``, the
+default; ``result.stats["guard"]`` says what was checked):
+
+* Before the run (``"rk4"``, ``"rk4-numba"``): the model linearised at the initial state
+  (:func:`~robustmbs.multibody.linearize` about that state, the drivers at ``t0``), and
+  each eigenvalue ``lambda`` with ``Re lambda <= 0`` tested against RK4's stability
+  function ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24``, ``z = lambda dt``: ``|R(z)| > 1`` is
+  outside the stability region (which reaches 2.785 on the negative real axis and
+  2 sqrt 2 = 2.828 on the imaginary axis), status 3. Inside it, the error of the mode's
+  free response over the run, ``max_n |R(z)^n - exp(n z)|`` (a step-doubling estimate done
+  on the linear model, exactly), above ``accuracy_tol`` is status 4: RK4 damps and delays
+  a mode at ``|z|`` near 1 by several per cent a step. Modes growing physically
+  (``Re lambda > 0``) are left to the bound below.
+* After the run (every method): the saved positions and velocities of bodies and points,
+  non-finite or beyond :data:`BOUND_FACTOR` times the model's own scales (its size, the
+  drivers' amplitude and rate, the initial velocities, a free fall over the run, and the
+  linearised model's fastest rate), status 1. During the run, the numpy paths also stop a
+  sample at a non-finite state or one beyond 1e8 (to keep the batch's solves finite).
+
+A stable run's numbers are not changed by the guards.
 """
 
 from __future__ import annotations
@@ -54,7 +78,13 @@ __all__ = ["METHODS", "SimulationResult", "simulate"]
 METHODS = ("rk4", "rk4-numba", "generalized-alpha", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 
 STATUS_OK = 0
+#: The response became non-finite or grew beyond the model's own bound, or the step puts an
+#: eigenvalue of the linearised model outside the explicit integrator's stability region.
 STATUS_DIVERGED = 1
+STATUS_STEP_UNSTABLE = STATUS_DIVERGED
+#: (2 is the solvers' "unstable linear model", robustmbs.solvers.STATUS_UNSTABLE.)
+#: The step integrates a mode of the linearised model with an error above ``accuracy_tol``.
+STATUS_STEP_INACCURATE = 3
 
 
 @dataclass(frozen=True)
@@ -70,7 +100,9 @@ class SimulationResult:
         (S, n_t, n_saved, k); ``point_pos|vel|acc:NAME`` (S, n_t, 3); ``lambda`` (S, n_t, nr)
         when reactions are saved; ``energy:*`` (S, n_t).
     status : ndarray, shape (n_samples,)
-        0 ok, 1 diverged.
+        0 ok; 1 diverged (non-finite, or beyond the model's own bound), or the step is
+        outside the explicit integrator's stability region; 3 the step is too coarse for
+        the accuracy asked (``accuracy_tol``). Failed samples' channels are NaN.
     message : tuple of str
         Per-sample message ('' when ok), with the time of failure and advice.
     constraint_drift : dict of ndarray
@@ -211,6 +243,8 @@ def simulate(
     projection_tol: float = 1e-10,
     chunk: int = 256,
     progress=None,
+    guard: bool = True,
+    accuracy_tol: float = 0.1,
 ) -> SimulationResult:
     """Integrate the equations of motion (Eq. 1) of a batch of parameter sets in time.
 
@@ -247,6 +281,13 @@ def simulate(
         Tolerances of the error-controlled scipy methods.
     progress : object, optional
         ``start(total)``, ``advance(n)``, ``finish()``; called once per chunk.
+    guard : bool
+        Check the step before the run and the response after it (module notes, "Guards");
+        a sample that fails gets a non-zero status and a message, the others are
+        unchanged. False: only the non-finite / 1e8 test during the run.
+    accuracy_tol : float
+        Largest error, relative to its amplitude, allowed on the free response of any mode
+        of the linearised model over the run (explicit methods), > 0 (default 0.1).
 
     Returns
     -------
@@ -271,6 +312,9 @@ def simulate(
         raise InputError(f"`save_every` must be an integer >= 1, got {save_every!r}")
     if not 0.0 <= rho_inf <= 1.0:
         raise InputError(f"`rho_inf` must be in [0, 1], got {rho_inf!r}")
+    if not isinstance(guard, bool):
+        raise InputError(f"`guard` must be True or False, got {guard!r}")
+    check_positive("accuracy_tol", accuracy_tol)
     squeeze = params is None and not isinstance(model, BoundModel)
     bm = _as_bound(model, params, inputs)
     asm = bm.asm
@@ -316,6 +360,7 @@ def simulate(
     else:
         raise InputError(f"`initial` must be 'reference', 'equilibrium' or a State, got {initial!r}")
     st, _, _ = bm.project(st, kin0, drive0, tol=projection_tol)
+    st_start = st.copy()
 
     n_out = n_steps // save_every + 1
     t_out = t0 + dt * save_every * np.arange(n_out)
@@ -341,6 +386,9 @@ def simulate(
                 reac[f"reaction_{what}:{jname}"] = np.full((S, n_out, 3), np.nan)
     status = np.zeros(S, dtype=np.int8)
     messages = [""] * S
+    # before any step; a flagged sample is still integrated (the run may say when it
+    # diverged) and is failed whatever the run gives
+    pre = _precheck(bm, st, t0, dt, n_steps, method, accuracy_tol) if guard else None
     drift_p = np.zeros(S)
     drift_v = np.zeros(S)
 
@@ -391,7 +439,9 @@ def simulate(
     ref_state = st.copy()
     a0, dw0, lam0 = bm.accelerations(t0, st, kin0, drive0)
     record(0, t0, st, kin0, (a0, dw0), lam0)
-    stats = {"n_steps": n_steps, "rhs_evaluations": 1}
+    stats: dict[str, Any] = {"n_steps": n_steps, "rhs_evaluations": 1}
+    if pre is not None:
+        stats["guard"] = dict(pre.info)
     if progress is not None:
         progress.start(n_steps)
 
@@ -406,8 +456,9 @@ def simulate(
                 bm, st, (a0, dw0), t0=t0, dt=dt, n_steps=n_steps, save_every=save_every,
                 saved=saved, points=pts, reactions=reactions, data=data, tol=projection_tol,
                 progress=progress)
-            status[:], drift_p[:], drift_v[:] = kst != 0, kdp, kdv
-            for s in np.flatnonzero(kst):
+            drift_p[:], drift_v[:] = kdp, kdv
+            for s in np.flatnonzero((kst != 0) & (status == STATUS_OK)):
+                status[s] = STATUS_DIVERGED
                 messages[s] = _kernel.failure_message(int(s), kfail[s], int(kst[s]), dt)
             stats["rhs_evaluations"] += 4 * n_steps
         else:
@@ -459,6 +510,16 @@ def simulate(
         progress.finish()
     if reactions and stats.get("kernel") != "numba":
         data.update(reac)
+    if pre is not None:
+        for s in np.flatnonzero(pre.status):
+            if status[s] == STATUS_OK:
+                status[s], messages[s] = pre.status[s], pre.messages[s]
+            else:  # it diverged in the run too: say why, and what step would do
+                messages[s] = f"{messages[s]}; {pre.messages[s]}"
+        scales = _response_scales(bm, st_start, t0, t0 + n_steps * dt, pre.omega, dt)
+        _bound_check(data, st_start, saved, pts, scales, status, messages, method, dt)
+        stats["guard"]["bound_factor"] = BOUND_FACTOR
+        stats["guard"]["failed"] = int(np.count_nonzero(status))
     for arr in data.values():
         if arr.ndim >= 2:
             arr[status != STATUS_OK] = np.nan
@@ -648,3 +709,265 @@ def _scipy_integrate(bm, method, t0, dt, n_steps, save_every, st, rtol, atol, re
             status[k] = STATUS_DIVERGED
             messages[k] = f"solve_ivp({method}) failed: {sol.message}; try method='generalized-alpha'"
     return st
+
+
+# -- divergence and accuracy guards ---------------------------------------------------------
+#: Extent of the classical RK4's absolute-stability region ``|R(z)| <= 1`` along the axes,
+#: quoted in the messages: [-2.785, 0] on the negative real axis, [-2.828, 2.828] (2 sqrt 2)
+#: on the imaginary axis (Hairer & Wanner, Solving ODEs II, IV.2, Fig. 2.1).
+RK4_REAL_EXTENT = 2.785293563
+RK4_IMAG_EXTENT = 2.0 * np.sqrt(2.0)
+#: The post-run bound: a response this many times the model's own scales (see
+#: :func:`_response_scales`) counts as diverged. An unstable integration grows
+#: geometrically, so it crosses such a factor within a few dozen steps of becoming visible,
+#: while no bounded physical motion of the model comes near it.
+BOUND_FACTOR = 1.0e3
+#: Points of the run (log-spaced) at which the accuracy check evaluates a mode's free-response
+#: error: enough to find the maximum of that smooth function of n to a few per cent.
+_N_ERROR_POINTS = 128
+#: Driver values sampled for the response scales (the bound needs their size, not their peaks
+#: to the last step).
+_N_DRIVE_POINTS = 2049
+_EXPLICIT = ("rk4", "rk4-numba")
+
+
+def _rk4_amplification(z: np.ndarray) -> np.ndarray:
+    """RK4's stability function ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24`` (``z = lambda h``)."""
+    return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))
+
+
+def _free_mode_error(z: np.ndarray, n_steps: int, tol: float) -> np.ndarray:
+    """``max over 1 <= n <= n_steps of |R(z)^n - exp(n z)|``, per eigenvalue ``z``.
+
+    Parameters
+    ----------
+    z : ndarray of complex, any shape
+        Eigenvalues of the linearised model times the step, for modes with ``Re z <= 0``.
+    n_steps : int
+        Steps of the run.
+    tol : float
+        The accuracy tolerance: the search stops once both responses have decayed below
+        ``tol / 2`` (the error is below ``tol`` at every later step).
+
+    Returns
+    -------
+    ndarray, shape of ``z``
+        The largest error of RK4's free response of each mode, relative to its initial
+        amplitude, over the run: the amplitude and phase error per step compounded over the
+        mode's memory (its decay time, at most the run).
+    """
+    zf = z.reshape(-1, 1)
+    Rz, Ez = _rk4_amplification(zf), np.exp(zf)
+    rho = np.maximum(np.abs(Rz), np.abs(Ez))
+    with np.errstate(divide="ignore"):
+        n_decay = np.log(0.5 * tol) / np.log(np.minimum(rho, 1.0 - 1e-16))
+    n_max = np.clip(np.ceil(n_decay), 1.0, float(n_steps))
+    nn = np.round(n_max ** np.linspace(0.0, 1.0, _N_ERROR_POINTS)[None, :])
+    with np.errstate(all="ignore"):
+        err = np.max(np.abs(Rz**nn - np.exp(nn * zf)), axis=1)
+    return err.reshape(z.shape)
+
+
+@dataclass(frozen=True)
+class _Precheck:
+    """What the pre-run check found, per sample."""
+
+    status: np.ndarray  # (S,) int8: 0, STATUS_STEP_UNSTABLE or STATUS_STEP_INACCURATE
+    messages: list[str]
+    omega: np.ndarray  # (S,) largest |lambda| of the linearised model [1/s]; NaN if unknown
+    info: dict[str, Any]
+
+
+def _precheck(bm: BoundModel, st: State, t0: float, dt: float, n_steps: int, method: str,
+              accuracy_tol: float) -> _Precheck:
+    """Linearise about the initial state and test ``lambda h`` against RK4's region.
+
+    Unstable: an eigenvalue with ``Re lambda <= 0`` (a mode the physics does not amplify)
+    whose ``|R(lambda h)| > 1``. Inaccurate: such a mode whose free response RK4 gets wrong
+    by more than ``accuracy_tol`` of its amplitude over the run (:func:`_free_mode_error`).
+    Modes with ``Re lambda > 0`` grow physically and are left to the post-run bound. For the
+    implicit and error-controlled methods only ``omega`` (the post-run bound's rate) is
+    wanted; it is computed for them too, where the linearisation runs.
+    """
+    from robustmbs.errors import ModelError, SimulationError
+    from robustmbs.multibody._analysis import Equilibrium, linearize
+
+    S = bm.n_samples
+    status = np.zeros(S, dtype=np.int8)
+    messages = [""] * S
+    omega = np.full(S, np.nan)
+    try:
+        eq = Equilibrium(state=st.copy(), residual=np.zeros(S), iterations=0, t=t0)
+        lin = linearize(bm, equilibrium=eq, kernel="numba" if method == "rk4-numba" else "numpy")
+        lam = np.linalg.eigvals(lin.state_matrix())  # (S, 2 n_f)
+    except (SimulationError, ModelError, np.linalg.LinAlgError, FloatingPointError) as exc:
+        reason = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        return _Precheck(status, messages, omega,
+                         {"precheck": f"skipped: the linearisation at the initial state failed ({reason})"})
+    if lam.shape[1] == 0:
+        return _Precheck(status, messages, np.zeros(S), {"precheck": "no degree of freedom"})
+    finite = np.all(np.isfinite(lam), axis=1)
+    omega = np.where(finite, np.max(np.abs(np.where(np.isfinite(lam), lam, 0.0)), axis=1), np.nan)
+    info: dict[str, Any] = {"precheck": "ok", "max_abs_lambda_h": float(np.nanmax(omega, initial=0.0) * dt)}
+    if method not in _EXPLICIT:
+        info["precheck"] = f"only the rate of the bound (method {method!r} is not explicit)"
+        return _Precheck(status, messages, omega, info)
+    z = lam * dt
+    # Re z <= 0 up to the finite differences' error of the eigenvalues (a rigid or undamped
+    # mode is marginal: its eigenvalue may come out with a real part of 1e-9 |lambda|);
+    # a mode is amplified by the step when |R(z)| exceeds 1 and the exact |exp(z)| both
+    stable_mode = z.real <= 1e-6 * np.abs(z)
+    amp = np.where(stable_mode, np.abs(_rk4_amplification(z)) / np.maximum(1.0, np.abs(np.exp(z))), 0.0)
+    err = np.zeros(z.shape)
+    err[stable_mode] = _free_mode_error(z[stable_mode], n_steps, accuracy_tol)
+    worst_err = np.max(err, axis=1)
+    info["max_free_mode_error"] = float(np.max(worst_err))
+    for s in range(S):  # messages for the few flagged samples
+        if not finite[s]:
+            status[s] = STATUS_STEP_UNSTABLE
+            messages[s] = (f"sample {s}: the model linearised at the initial state has non-finite "
+                           "eigenvalues; check the sample's parameters")
+            continue
+        k = int(np.argmax(amp[s]))
+        if amp[s, k] > 1.0 + 1e-9:
+            zk = z[s, k]
+            status[s] = STATUS_STEP_UNSTABLE
+            messages[s] = (
+                f"sample {s}: the step dt = {dt:g} s is outside the stability region of "
+                f"{method!r}: the linearised model's eigenvalue {lam[s, k]:.4g} 1/s gives "
+                f"lambda dt = {zk:.3g} (|lambda dt| = {abs(zk):.3g}; RK4 is stable only while "
+                f"|R(lambda dt)| <= 1, up to {RK4_REAL_EXTENT:.3f} on the negative real axis and "
+                f"{RK4_IMAG_EXTENT:.3f} on the imaginary axis) and amplifies it by "
+                f"{amp[s, k]:.3g} per step: use dt <= "
+                f"{_accurate_dt(lam[s, k], dt, n_steps, accuracy_tol):.3g} s (stable below "
+                f"{_stable_dt(lam[s, k], dt):.3g} s, within `accuracy_tol` = {accuracy_tol:g} "
+                "below the first), or method='generalized-alpha' for stiff elements")
+        elif worst_err[s] > accuracy_tol:
+            k = int(np.argmax(err[s]))
+            zk = z[s, k]
+            status[s] = STATUS_STEP_INACCURATE
+            messages[s] = (
+                f"sample {s}: the step dt = {dt:g} s is too coarse for {method!r}: the "
+                f"linearised model's mode lambda = {lam[s, k]:.4g} 1/s (|lambda dt| = "
+                f"{abs(zk):.3g}, {abs(lam[s, k].imag) / (2 * np.pi):.4g} Hz) is integrated "
+                f"with an error of {worst_err[s]:.2g} of its amplitude over the run (allowed "
+                f"`accuracy_tol` = {accuracy_tol:g}): use dt <= "
+                f"{_accurate_dt(lam[s, k], dt, n_steps, accuracy_tol):.3g} s, or "
+                "method='generalized-alpha' for stiff elements")
+    return _Precheck(status, messages, omega, info)
+
+
+def _stable_dt(lam: complex, dt: float) -> float:
+    """The largest step that keeps ``lam * dt`` in RK4's stability region (bisection on the
+    ray through ``lam``), times 0.9 for margin."""
+    lo, hi = 0.0, dt
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if abs(_rk4_amplification(np.asarray(lam * mid))) <= 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.9 * lo
+
+
+def _accurate_dt(lam: complex, dt: float, n_steps: int, tol: float) -> float:
+    """The largest step (bisection, times 0.9) at which mode ``lam`` passes the accuracy
+    check over the same duration ``n_steps dt``."""
+    T = n_steps * dt
+    lo, hi = 0.0, dt
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        n = max(1, round(T / mid))
+        if _free_mode_error(np.asarray([lam * mid]), n, tol)[0] <= tol:
+            lo = mid
+        else:
+            hi = mid
+    return 0.9 * lo
+
+
+def _model_extent(asm: Assembly) -> float:
+    """Largest distance from the world origin of a joint's or force element's points
+    (world coordinates, reference configuration) [m]: the model's size, with the ground's
+    attachment points, which the bodies' centres alone miss."""
+    extent = 0.0
+    for item in (*asm.model.joints, *asm.model.forces):
+        for name in ("point", "point_i", "point_j"):
+            x = getattr(item, name, None)
+            try:
+                a = np.asarray(x, dtype=float)
+            except (TypeError, ValueError):
+                continue
+            if a.shape == (3,) and np.all(np.isfinite(a)):
+                extent = max(extent, float(np.linalg.norm(a)))
+    return extent
+
+
+def _response_scales(bm: BoundModel, st: State, t0: float, t_end: float, omega: np.ndarray,
+                     dt: float) -> dict[str, np.ndarray]:
+    """Per-sample scales of displacement [m], velocity [m/s] and angular velocity [rad/s]
+    that a physical motion of the model stays within, from the model itself.
+
+    ``D = L + U + |v0| T + |g| T^2 / 2``: the model's size ``L`` (largest distance of a
+    body's centre from the world origin at the start), the drivers' largest value ``U``,
+    and what the initial velocities and a free fall cover in the run's duration ``T``.
+    ``V = |v0| + U' + |g| T + omega D`` and ``W = |w0| + pi omega``, with ``omega`` the
+    fastest rate of the linearised model (``pi / dt``, the output grid's Nyquist rate, where
+    it is not known).
+    """
+    S = bm.n_samples
+    T = t_end - t0
+    g = float(np.linalg.norm(bm.g))
+    L = np.maximum(np.max(np.linalg.norm(st.r, axis=-1), axis=1, initial=0.0), _model_extent(bm.asm))
+    v0 = np.max(np.linalg.norm(st.v, axis=-1), axis=1, initial=0.0)
+    w0 = np.max(np.linalg.norm(st.w, axis=-1), axis=1, initial=0.0)
+    U = np.zeros(S)
+    dU = np.zeros(S)
+    if bm.asm.driver_names:
+        tt = np.linspace(t0, t_end, _N_DRIVE_POINTS)
+        f, df, _ = bm.drive(tt)  # (n_t, S, n_drivers)
+        U = np.max(np.abs(f), axis=(0, 2))
+        dU = np.max(np.abs(df), axis=(0, 2))
+    om = np.where(np.isfinite(omega), omega, np.pi / dt)
+    D = np.maximum(L + U + v0 * T + 0.5 * g * T * T, 1e-6)
+    # floors for a model without dynamics or rates: covering D, or one turn, in the run
+    V = np.maximum(v0 + dU + g * T + om * D, D / T)
+    W = np.maximum(w0 + np.pi * om, 2.0 * np.pi / T)
+    return {"position": D, "velocity": V, "angular_velocity": W}
+
+
+def _bound_check(data: dict[str, np.ndarray], st0: State, saved: list[int], pts: list, scales,
+                 status: np.ndarray, messages: list[str], method: str, dt: float) -> None:
+    """Flag (in place) the samples whose saved response is non-finite or beyond
+    ``BOUND_FACTOR`` times the model's scales: status 1 with a message."""
+    S = status.shape[0]
+    worst = np.zeros(S)  # largest ratio response / bound over the channels checked
+    what = [""] * S
+    nonfinite = np.zeros(S, dtype=bool)
+
+    def test(x: np.ndarray, ref: np.ndarray | None, bound: np.ndarray, label: str) -> None:
+        # x: (S, n_t, ..., 3); the norm over the last axis, the max over the rest
+        y = x if ref is None else x - ref
+        with np.errstate(invalid="ignore"):
+            mag = np.linalg.norm(y, axis=-1).reshape(S, -1)
+        nonfinite[:] |= ~np.all(np.isfinite(mag), axis=1)
+        peak = np.max(np.where(np.isfinite(mag), mag, 0.0), axis=1, initial=0.0)
+        ratio = peak / bound
+        for s in np.flatnonzero(ratio > worst):
+            worst[s], what[s] = ratio[s], f"{label} reached {peak[s]:.3g} (bound {BOUND_FACTOR * bound[s]:.3g})"
+
+    if saved:
+        test(data["r"], st0.r[:, None, saved], scales["position"], "a body's displacement [m]")
+        test(data["v"], None, scales["velocity"], "a body's velocity [m/s]")
+        test(data["w"], None, scales["angular_velocity"], "a body's angular velocity [rad/s]")
+    for name, _, _ in pts:
+        pos = data[f"point_pos:{name}"]
+        test(pos, pos[:, :1], scales["position"], f"point {name!r}'s displacement [m]")
+        test(data[f"point_vel:{name}"], None, scales["velocity"], f"point {name!r}'s velocity [m/s]")
+    bad = (status == STATUS_OK) & (nonfinite | (worst > BOUND_FACTOR))
+    for s in np.flatnonzero(bad):
+        status[s] = STATUS_DIVERGED
+        cause = "the response is not finite" if nonfinite[s] else what[s]
+        messages[s] = (
+            f"sample {s} diverged with method {method!r}: {cause}, beyond {BOUND_FACTOR:g} times "
+            f"the model's own scale: reduce `dt` (now {dt:g} s), use "
+            "method='generalized-alpha' for stiff elements, or check the sample's parameters")
