@@ -2,7 +2,7 @@
 
 The layout under test is the one documented in robustmbs.stochastic._store: one netCDF file
 per block, ``block-<start>-<stop>.nc``, with ``sample``, ``status``, ``message``, the outputs
-and the attributes ``format``, ``seed``, ``metadata``.
+and the attributes ``format``, ``seed``, ``metadata``, ``metadata_digest``, ``checksum``.
 """
 
 from __future__ import annotations
@@ -64,7 +64,9 @@ def test_a_block_file_holds_samples_status_messages_outputs_and_metadata(tmp_pat
         assert ds["m"].dims == ("sample", "m_dim_0", "m_dim_1")
         assert ds["z"].values[:3].tobytes() == res.outputs["z"].values[:3].tobytes()
         assert np.isnan(ds["z"].values[3])  # a failed sample's output: NaN, not its value
-        assert ds.attrs["format"] == "robustmbs.montecarlo.block/1"
+        assert ds.attrs["format"] == "robustmbs.montecarlo.block/2"
+        assert ds.attrs["checksum"].startswith("sha256:") and len(ds.attrs["checksum"]) == 71
+        assert ds.attrs["metadata_digest"].startswith("sha256:")
         assert ds.attrs["seed"] == "99"
         assert json.loads(ds.attrs["metadata"]) == {"d": [665, 669], "level": 1.0}
     with xr.open_dataset(tmp_path / "store" / "block-0000000010-0000000015.nc") as ds:
@@ -122,3 +124,81 @@ def test_store_must_be_a_directory(tmp_path):
         run(tmp_path, store=f)
     with pytest.raises(InputError, match=r"`store` must be a directory path, got 3"):
         run(tmp_path, store=3)
+
+
+# -- checksums: a damaged block is recomputed, never trusted --------------------------------
+def _corrupt_one_value(path, value: float) -> None:
+    """Overwrite one stored float64 (netCDF-3 is big-endian) with another, in place."""
+    raw = path.read_bytes()
+    old = np.array(value, dtype=">f8").tobytes()
+    assert old in raw
+    path.write_bytes(raw.replace(old, np.array(value + 0.75, dtype=">f8").tobytes(), 1))
+
+
+@pytest.mark.parametrize("damage", ["one value", "garbage", "truncated", "empty"])
+def test_a_damaged_block_is_recomputed_and_reported(tmp_path, damage):
+    ref = run(tmp_path / "ref")
+    res = run(tmp_path)
+    victim = tmp_path / "store" / "block-0000000005-0000000010.nc"
+    if damage == "one value":
+        _corrupt_one_value(victim, float(res.outputs["z"].values[6]))
+    elif damage == "garbage":
+        victim.write_bytes(np.random.default_rng(0).bytes(victim.stat().st_size))
+    elif damage == "truncated":
+        victim.write_bytes(victim.read_bytes()[: victim.stat().st_size // 2])
+    else:
+        victim.write_bytes(b"")
+    with pytest.raises(InputError, match=r"block-0000000005-0000000010.nc .*resume=True"):
+        load_monte_carlo(tmp_path / "store")
+    again = run(tmp_path, resume=True)
+    assert again.n_recomputed == 1 and "block-0000000005-0000000010.nc" in again.recomputed[0]
+    assert again.n_loaded == 23 - 5
+    assert again.outputs.identical(ref.outputs)  # the corrupted value is not in the result
+    assert (tmp_path / "store" / "block-0000000005-0000000010.nc.damaged").exists()
+    assert run(tmp_path, resume=True).n_recomputed == 0  # the recomputed block is intact
+    assert load_monte_carlo(tmp_path / "store").outputs.identical(ref.outputs)
+
+
+def test_a_block_from_before_checksums_is_not_trusted(tmp_path):
+    run(tmp_path)
+    victim = tmp_path / "store" / "block-0000000000-0000000005.nc"
+    raw = victim.read_bytes().replace(b"robustmbs.montecarlo.block/2", b"robustmbs.montecarlo.block/1")
+    victim.write_bytes(raw)
+    again = run(tmp_path, resume=True)
+    assert again.n_recomputed == 1 and "format 'robustmbs.montecarlo.block/1'" in again.recomputed[0]
+
+
+def test_resume_names_the_nested_settings_that_differ(tmp_path):
+    meta = {"solver": {"band": [0.5, 80.0], "n": 400}, "road": {"dt": 0.001953125}, "level": 1}
+    run(tmp_path, metadata=meta)
+    changed = {"solver": {"band": [0.5, 40.0], "n": 400}, "road": {"dt": 0.001953125}, "level": 1.0}
+    with pytest.raises(InputError, match=r"settings that differ: 'solver.band' \(store \[0.5, 80.0\], "
+                                         r"given \[0.5, 40.0\]\)$"):
+        run(tmp_path, metadata=changed, resume=True)
+    # Key order and numpy types do not matter: the metadata is canonical before comparing.
+    same = {"level": np.int64(1), "road": {"dt": 0.001953125}, "solver": {"n": 400, "band": (0.5, 80.0)}}
+    assert run(tmp_path, metadata=same, resume=True).n_loaded == 23
+
+
+def per_sample(block: SampleBlock) -> BlockResult:
+    """Like ``evaluate`` without the raising block: every result is the sample's own."""
+    z = np.array([g.standard_normal(4) for g in block.generators("parameters")])
+    return BlockResult({"z": z[:, 0], "m": z.reshape(-1, 2, 2)})
+
+
+def test_resume_with_another_block_size_reuses_the_stored_blocks(tmp_path):
+    ref = run_monte_carlo(per_sample, n_samples=23, seed=99, executor=SerialExecutor())
+
+    def again(**kw):
+        return run_monte_carlo(per_sample, **(dict(n_samples=23, seed=99, executor=SerialExecutor(),
+                                                   store=tmp_path / "s", resume=True) | kw))
+
+    again(n_samples=12, block_size=4, resume=False)  # blocks 0-4, 4-8, 8-12
+    res = again(block_size=5)  # then 12-17, 17-22, 22-23
+    assert res.n_loaded == 12 and res.outputs.identical(ref.outputs)
+    assert load_monte_carlo(tmp_path / "s").outputs.identical(ref.outputs)
+    # A shorter resumed run takes the first samples of a longer stored block.
+    short = again(n_samples=10, block_size=7)
+    assert short.n_loaded == 10 and short.outputs.identical(ref.outputs.isel(sample=slice(0, 10)))
+    with again(n_samples=10, block_size=7, keep_in_memory=False) as lazy:
+        assert lazy.outputs.load().identical(ref.outputs.isel(sample=slice(0, 10)))

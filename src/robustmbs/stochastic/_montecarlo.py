@@ -51,11 +51,12 @@ from robustmbs.stochastic._estimators import (
 from robustmbs.stochastic._executors import Executor, make_executor
 from robustmbs.stochastic._seeds import sample_generators
 from robustmbs.stochastic._store import (
-    FORMAT,
     RESERVED_NAMES,
     BlockStore,
+    DamagedBlockError,
     StoredBlock,
     metadata_differences,
+    metadata_digest,
     metadata_json,
     to_dataset,
 )
@@ -368,8 +369,12 @@ class _Piece:
         )
 
     @classmethod
-    def stored(cls, b: StoredBlock) -> _Piece:
-        return cls(b.start, b.stop, b.status, b.messages, b.outputs, b.shapes)
+    def stored(cls, b: StoredBlock, stop: int | None = None) -> _Piece:
+        """The stored block's samples ``b.start .. stop - 1`` (default all of them)."""
+        if stop is None or stop == b.stop:
+            return cls(b.start, b.stop, b.status, b.messages, b.outputs, b.shapes)
+        k = stop - b.start
+        return cls(b.start, stop, b.status[:k], b.messages[:k], {n: a[:k] for n, a in b.outputs.items()}, b.shapes)
 
 
 class _Accumulator:
@@ -482,6 +487,10 @@ class MonteCarloResult:
         Samples read back from the store rather than computed (a resumed run).
     elapsed_s : float
         Wall-clock time of the run, in s.
+    recomputed : tuple of str
+        Block files of the store found damaged on resume (unreadable, truncated, or not
+        matching their checksum), each with what was wrong: moved aside as
+        ``<name>.damaged`` and their samples computed again, never trusted.
 
     Notes
     -----
@@ -500,6 +509,12 @@ class MonteCarloResult:
     store: Path | None = None
     n_loaded: int = 0
     elapsed_s: float = 0.0
+    recomputed: tuple[str, ...] = ()
+
+    @property
+    def n_recomputed(self) -> int:
+        """Damaged block files found on resume and computed again."""
+        return len(self.recomputed)
 
     @property
     def n_samples(self) -> int:
@@ -636,10 +651,14 @@ def run_monte_carlo(
         block finishes (see ``robustmbs.stochastic._store``). None keeps results in memory
         only.
     resume : bool, optional
-        With a ``store`` that already holds blocks: load the blocks it has, after checking
-        that their seed and metadata match (an InputError names what differs), and compute
-        only the missing ones. The result is identical, bitwise, to an uninterrupted run.
-        With ``resume=False`` a store holding blocks is refused.
+        With a ``store`` that already holds blocks: verify every block against its
+        checksum (a damaged one is moved aside, computed again and listed in the result's
+        ``recomputed``), check that the intact ones have this seed and metadata (an
+        InputError names the settings that differ), load them and compute only the missing
+        samples. The stored blocks are used whatever block size wrote them (results do not
+        depend on it); the missing ones are cut into blocks of ``block_size``. The result
+        is identical, bitwise, to an uninterrupted run (with a stopping rule, to the one of
+        the same blocks). With ``resume=False`` a store holding blocks is refused.
     stop : StoppingRule, optional
         Sample budget, target relative standard error, time budget (default: none; all
         ``n_samples``).
@@ -647,8 +666,11 @@ def run_monte_carlo(
         Told the samples planned and done (default: :class:`NullProgress`).
     metadata : dict, optional
         The study's hyperparameters (JSON-serialisable: numbers, text, lists, dicts; numpy
-        values are converted): saved with every block and checked on resume. Put there
-        everything the samples depend on (model, probabilistic model, design).
+        values are converted): saved with every block as canonical JSON (keys sorted at
+        every level) with its sha256 digest, and checked on resume. Put there everything
+        the samples depend on (model, probabilistic model, design, solver settings), and
+        nothing they do not (the number of workers, the block size), or a resume with
+        another value of it is refused.
     keep_in_memory : bool, optional
         False (needs a ``store``): outputs are not kept as they come, only what the stopping
         rule needs; the result's ``outputs`` opens the store's files lazily (dask), so a run
@@ -708,8 +730,8 @@ def run_monte_carlo(
         raise InputError("`keep_in_memory` may be False only with a `store` to stream to")
 
     n_plan = n_samples if rule.max_samples is None else min(n_samples, rule.max_samples)
-    plan = [(s, min(s + block_size, n_plan)) for s in range(0, n_plan, block_size)]
-    stored: dict[tuple[int, int], Path] = {}
+    intact: dict[tuple[int, int], tuple[Path, StoredBlock | None]] = {}
+    recomputed: list[str] = []
     if bstore is not None:
         existing = bstore.blocks()
         if existing and not resume:
@@ -717,8 +739,11 @@ def run_monte_carlo(
                 f"`store` {str(bstore.path)!r} already holds {len(existing)} block file(s) of "
                 f"an earlier run; pass resume=True to continue it, or give an empty directory"
             )
-        _check_store(existing, seed, meta)
-        stored = {key: existing[key] for key in plan if key in existing}
+        intact, recomputed = _verify_store(existing, seed, meta, keep_in_memory)
+    # (start, stop, stored file or None): the stored blocks where they start, the gaps cut
+    # into blocks of block_size
+    plan = _plan(n_plan, block_size, {k: v[0] for k, v in intact.items()})
+    stored = {(a, b): f for a, b, f in plan if f is not None}
 
     t0 = time.monotonic()
     ex: Any = make_executor(executor or "process") if owned else executor
@@ -726,19 +751,23 @@ def run_monte_carlo(
     keep = None if keep_in_memory else [rule.on] if rule.on else []
     acc = _Accumulator(rule.on)
     paths: dict[tuple[int, int], Path] = {}
-    todo = (SampleBlock(np.arange(s, e, dtype=np.int64), seed) for s, e in plan if (s, e) not in stored)
+    todo = (SampleBlock(np.arange(s, e, dtype=np.int64), seed) for s, e, f in plan if f is None)
     reason = "completed" if n_plan == n_samples else "max_samples"
     results = None
     progress.start(n_plan)
     try:
         results = ex.map_unordered(_GuardedEvaluator(evaluate), todo)
         arrived: dict[tuple[int, int], _Piece] = {}
-        for k, key in enumerate(plan):
-            if key in stored:
+        for k, (a, b, f) in enumerate(plan):
+            key = (a, b)
+            if f is not None:
                 assert bstore is not None
-                piece = _Piece.stored(bstore.read(stored[key], keep))
-                paths[key] = stored[key]
-                progress.advance(key[1] - key[0])
+                fkey = _block_key(f)
+                cached = intact[fkey][1]
+                block = cached if cached is not None else bstore.read(f, keep)
+                piece = _Piece.stored(block, b)
+                paths[key] = f
+                progress.advance(b - a)
             else:
                 while key not in arrived:
                     block, result = _next(results)
@@ -777,7 +806,9 @@ def run_monte_carlo(
         outputs = acc.in_memory(indices)
     else:
         assert bstore is not None
-        outputs = bstore.open_outputs([paths[(p.start, p.stop)] for p in acc.pieces], acc.shapes or {})
+        outputs = bstore.open_outputs(
+            [paths[(p.start, p.stop)] for p in acc.pieces], acc.shapes or {},
+            stops=[p.stop for p in acc.pieces])
     return MonteCarloResult(
         seed=seed,
         indices=indices,
@@ -790,6 +821,7 @@ def run_monte_carlo(
         store=None if bstore is None else bstore.path,
         n_loaded=sum(p.stop - p.start for p in acc.pieces if (p.start, p.stop) in stored),
         elapsed_s=time.monotonic() - t0,
+        recomputed=tuple(recomputed),
     )
 
 
@@ -812,7 +844,9 @@ def load_monte_carlo(store: str | Path, *, keep_in_memory: bool = True) -> Monte
     Raises
     ------
     InputError
-        If the store holds no blocks, has a gap, or mixes seeds or metadata.
+        If the store holds no blocks, has a gap, mixes seeds or metadata, or holds a
+        damaged block (:class:`~robustmbs.stochastic._store.DamagedBlockError`, which names
+        it: resume the run to recompute it).
     """
     bstore = BlockStore(store)
     blocks = bstore.blocks()
@@ -827,12 +861,18 @@ def load_monte_carlo(store: str | Path, *, keep_in_memory: bool = True) -> Monte
                 f"to fill it"
             )
         expected = stop
-    first = next(iter(blocks.values()))
-    _, seed_text, meta = BlockStore.read_header(first)
-    _check_store(blocks, int(seed_text), meta)
     acc = _Accumulator(None)
+    seed_text = meta = None
     for path in blocks.values():
-        acc.add(_Piece.stored(BlockStore.read(path, None if keep_in_memory else [])))
+        try:
+            b = BlockStore.read(path, None if keep_in_memory else [])
+        except DamagedBlockError as exc:
+            raise DamagedBlockError(f"{exc}; resume the run (resume=True) to compute it again") from None
+        if seed_text is None:
+            seed_text, meta = b.seed, b.metadata
+        _check_block(b, path, int(seed_text), str(meta))
+        acc.add(_Piece.stored(b))
+    assert seed_text is not None and meta is not None
     indices, status, messages = acc.arrays()
     outputs = acc.in_memory(indices) if keep_in_memory else bstore.open_outputs(list(blocks.values()), acc.shapes or {})
     return MonteCarloResult(
@@ -848,21 +888,74 @@ def load_monte_carlo(store: str | Path, *, keep_in_memory: bool = True) -> Monte
     )
 
 
-def _check_store(blocks: Mapping[tuple[int, int], Path], seed: int, meta: str) -> None:
-    """Raise InputError naming what differs between the store's blocks and this run."""
+def _block_key(path: Path) -> tuple[int, int]:
+    start, stop = path.name[len("block-"):-len(".nc")].split("-")
+    return int(start), int(stop)
+
+
+def _mismatch(b: StoredBlock, seed: int, meta: str) -> list[str]:
+    """What differs between an intact stored block and this run ([] if nothing)."""
+    problems = []
+    if b.seed != str(seed):
+        problems.append(f"`seed` must match the store's, got {seed} and the store has {b.seed}")
+    if metadata_digest(b.metadata) != metadata_digest(meta):
+        diffs = metadata_differences(b.metadata, meta)
+        problems.append("`metadata` must match the store's (the samples depend on it); settings "
+                        "that differ: " + ", ".join(diffs or ["(the same values, written differently)"]))
+    return problems
+
+
+def _check_block(b: StoredBlock, path: Path, seed: int, meta: str) -> None:
+    problems = _mismatch(b, seed, meta)
+    if problems:
+        raise InputError([f"{p} (block file {path.name})" for p in problems])
+
+
+def _verify_store(
+    existing: Mapping[tuple[int, int], Path], seed: int, meta: str, keep: bool
+) -> tuple[dict[tuple[int, int], tuple[Path, StoredBlock | None]], list[str]]:
+    """Verify every block file; move the damaged ones aside; check the intact ones' seed and
+    metadata (InputError naming what differs). Returns the intact blocks (with their content
+    where ``keep``: it is read to be verified anyway) and the damaged ones' descriptions."""
+    intact: dict[tuple[int, int], tuple[Path, StoredBlock | None]] = {}
+    damaged: list[str] = []
     problems: dict[str, None] = {}  # ordered and free of repeats
-    for path in blocks.values():
-        fmt, s, m = BlockStore.read_header(path)
-        if fmt != FORMAT:
-            problems[f"`store` file {path.name} must have format {FORMAT!r}, got {fmt!r}"] = None
+    for key, path in existing.items():
+        try:
+            b = BlockStore.read(path)
+        except DamagedBlockError as exc:
+            BlockStore.quarantine(path)
+            damaged.append(str(exc))
             continue
-        if s != str(seed):
-            problems[f"`seed` must match the store's, got {seed} and the store has {s}"] = None
-        diffs = metadata_differences(m, meta)
-        if diffs:
-            problems["`metadata` must match the store's; keys that differ: " + ", ".join(diffs)] = None
+        for p in _mismatch(b, seed, meta):
+            problems[p] = None
+        intact[key] = (path, b if keep else None)
     if problems:
         raise InputError(list(problems))
+    return intact, damaged
+
+
+def _plan(n_plan: int, block_size: int, stored: Mapping[tuple[int, int], Path]) -> list[tuple[int, int, Path | None]]:
+    """Cover samples ``0 .. n_plan - 1``: a stored block wherever one starts (the longest,
+    cut at ``n_plan``), the gaps between in blocks of at most ``block_size``."""
+    by_start: dict[int, tuple[int, Path]] = {}
+    for (a, b), f in stored.items():
+        if a < n_plan and (a not in by_start or b > by_start[a][0]):
+            by_start[a] = (b, f)
+    starts = sorted(by_start)
+    plan: list[tuple[int, int, Path | None]] = []
+    p = 0
+    while p < n_plan:
+        if p in by_start:
+            b, f = by_start[p]
+            plan.append((p, min(b, n_plan), f))
+            p = min(b, n_plan)
+            continue
+        nxt = next((a for a in starts if a > p), n_plan)
+        stop = min(p + block_size, nxt, n_plan)
+        plan.append((p, stop, None))
+        p = stop
+    return plan
 
 
 def _next(results: Any) -> tuple[SampleBlock, BlockResult]:

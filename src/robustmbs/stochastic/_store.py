@@ -7,12 +7,17 @@ excluded) holds samples ``start .. stop - 1``:
   ``message`` (text, "" where ok), and one variable per output, dimensions ``("sample",
   "<name>_dim_0", ...)``, float64, NaN for failed samples;
 - attributes ``format`` (:data:`FORMAT`), ``seed`` (decimal text: seeds may exceed 64 bits),
-  ``metadata`` (the study's hyperparameters as JSON, keys sorted).
+  ``metadata`` (the study's hyperparameters as canonical JSON: keys sorted at every level),
+  ``metadata_digest`` (``sha256:<hex>`` of that text: what the samples depend on, in one
+  line) and ``checksum`` (``sha256:<hex>`` of the block's content, :func:`block_checksum`).
 
-A block file is written to a hidden temporary name in the same directory, flushed to disk and
-renamed into place (atomic on POSIX and Windows), so that a file with the final name is
-always complete: a killed run loses only the blocks in flight, and a resume trusts every
-``block-*.nc`` it finds.
+A block file is written to a hidden temporary name in the same directory, flushed to disk,
+read back and verified against its checksum, and renamed into place (atomic on POSIX and
+Windows), so that a file with the final name is complete when written: a killed run loses
+only the blocks in flight. A file damaged later (a truncated copy, a flipped bit, garbage
+bytes) no longer matches its checksum: :meth:`BlockStore.verify` says so, and the driver
+recomputes the block instead of trusting it (after moving the damaged file aside as
+``<name>.damaged``, which is no block file).
 
 The files are netCDF-3 (64-bit offset), written by scipy through xarray: scipy is already
 a dependency, while netCDF-4 through h5netcdf needs h5py, which h5netcdf no longer installs
@@ -22,6 +27,7 @@ fewer than 2**31 samples) and read back as int64.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -39,10 +45,20 @@ from robustmbs.errors import InputError
 if TYPE_CHECKING:
     import xarray as xr
 
-__all__ = ["FORMAT", "MAX_SAMPLES", "RESERVED_NAMES", "BlockStore", "StoredBlock", "to_dataset"]
+__all__ = [
+    "FORMAT",
+    "MAX_SAMPLES",
+    "RESERVED_NAMES",
+    "BlockStore",
+    "DamagedBlockError",
+    "StoredBlock",
+    "block_checksum",
+    "metadata_digest",
+    "to_dataset",
+]
 
-#: Format tag written in every block file; bumped if the layout changes.
-FORMAT = "robustmbs.montecarlo.block/1"
+#: Format tag written in every block file; bumped if the layout changes (2: checksums).
+FORMAT = "robustmbs.montecarlo.block/2"
 #: Most samples a stored run may hold (netCDF-3 stores the indices as int32).
 MAX_SAMPLES = 2**31 - 1
 #: Names an output may not take (they are the store's own variables).
@@ -51,6 +67,27 @@ RESERVED_NAMES = ("sample", "status", "message")
 _ENGINE = "scipy"
 _NC_FORMAT = "NETCDF3_64BIT"
 _BLOCK_RE = re.compile(r"^block-(\d{10})-(\d{10})\.nc$")
+
+
+def _range(path: Path) -> tuple[int, int]:
+    m = _BLOCK_RE.match(path.name)
+    if m is None:
+        raise InputError(f"`path` must name a block file block-<start>-<stop>.nc, got {path}")
+    return int(m.group(1)), int(m.group(2))
+
+
+def _fsync_dir(path: Path) -> None:
+    """Flush a directory's entries (a rename) to disk where the platform allows it."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def dims_of(name: str, ndim: int) -> tuple[str, ...]:
@@ -94,18 +131,82 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"{type(value).__name__} {value!r} is not JSON-serialisable")
 
 
+def metadata_digest(meta: str) -> str:
+    """``sha256:<hex>`` of canonical metadata JSON text (:func:`metadata_json`)."""
+    return "sha256:" + hashlib.sha256(meta.encode("utf-8")).hexdigest()
+
+
 def metadata_differences(stored: str, given: str) -> list[str]:
-    """Describe, key by key, how two canonical metadata JSON texts differ ([] if equal)."""
-    a, b = json.loads(stored), json.loads(given)
-    out = []
-    for key in sorted(set(a) | set(b)):
-        if key not in b:
-            out.append(f"{key!r} (only in the store: {a[key]!r})")
-        elif key not in a:
-            out.append(f"{key!r} (not in the store, given {b[key]!r})")
-        elif a[key] != b[key]:
-            out.append(f"{key!r} (store {a[key]!r}, given {b[key]!r})")
+    """Describe, setting by setting, how two canonical metadata JSON texts differ ([] if equal).
+
+    Nested dictionaries are compared key by key and named by dotted paths
+    (``'solver.band'``), so that a message names the setting that changed, not its section.
+    """
+    out: list[str] = []
+    _diff(json.loads(stored), json.loads(given), "", out)
     return out
+
+
+def _diff(a: Any, b: Any, path: str, out: list[str]) -> None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b)):
+            sub = f"{path}.{key}" if path else key
+            if key not in b:
+                out.append(f"{sub!r} (only in the store: {a[key]!r})")
+            elif key not in a:
+                out.append(f"{sub!r} (not in the store, given {b[key]!r})")
+            else:
+                _diff(a[key], b[key], sub, out)
+    elif a != b or (type(a) is not type(b) and not (_number(a) and _number(b))):
+        out.append(f"{path!r} (store {a!r}, given {b!r})")
+
+
+def _number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+class DamagedBlockError(InputError):
+    """A block file that cannot be read or does not match its checksum."""
+
+
+def block_checksum(
+    indices: IntArray,
+    status: np.ndarray,
+    messages: tuple[str, ...],
+    outputs: Mapping[str, FloatArray],
+    seed: str,
+    metadata: str,
+) -> str:
+    """``sha256:<hex>`` of a block's content, as stored and as read back.
+
+    Hashed, in this order: the format tag, the seed and metadata texts, the sample indices
+    (int64), the statuses (int8), the messages (UTF-8, each with its length), and the
+    outputs by sorted name, each with its name, its shape and its float64 values
+    (little-endian; every NaN as one canonical NaN, so that a NaN's payload bits, which no
+    estimator reads, do not count as damage).
+    """
+    h = hashlib.sha256()
+
+    def text(t: str) -> None:
+        b = t.encode("utf-8")
+        h.update(len(b).to_bytes(8, "little"))
+        h.update(b)
+
+    text(FORMAT)
+    text(str(seed))
+    text(metadata)
+    h.update(np.ascontiguousarray(indices, dtype="<i8").tobytes())
+    h.update(np.ascontiguousarray(status, dtype="i1").tobytes())
+    h.update(len(messages).to_bytes(8, "little"))
+    for m in messages:
+        text(m)
+    for name in sorted(outputs):
+        a = np.asarray(outputs[name], dtype="<f8")
+        a = np.where(np.isnan(a), np.nan, a).astype("<f8")
+        text(name)
+        h.update(repr(tuple(a.shape)).encode("ascii"))
+        h.update(np.ascontiguousarray(a).tobytes())
+    return "sha256:" + h.hexdigest()
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,15 +272,22 @@ class BlockStore:
     ) -> Path:
         """Write one block atomically and return its path.
 
-        ``indices`` must be consecutive; ``metadata`` is canonical JSON text.
+        ``indices`` must be consecutive; ``metadata`` is canonical JSON text. The file is
+        read back and verified against its checksum before it takes its final name.
         """
         start, stop = int(indices[0]), int(indices[-1]) + 1
         if stop > MAX_SAMPLES:
             raise InputError(f"`n_samples` must be at most {MAX_SAMPLES} with a store, got {stop}")
+        # netCDF-3 text loses trailing NULs: store (and hash) the messages as they read back
+        messages = tuple(str(m).rstrip("\x00") for m in messages)
+        status = np.asarray(status, dtype=np.int8)
+        checksum = block_checksum(np.asarray(indices, dtype=np.int64), status, messages,
+                                  outputs, str(seed), metadata)
         ds = to_dataset(indices.astype(np.int32), outputs)
-        ds["status"] = ("sample", np.asarray(status, dtype=np.int8))
+        ds["status"] = ("sample", status)
         ds["message"] = ("sample", np.array(messages, dtype=object))
-        ds.attrs = {"format": FORMAT, "seed": str(seed), "metadata": metadata}
+        ds.attrs = {"format": FORMAT, "seed": str(seed), "metadata": metadata,
+                    "metadata_digest": metadata_digest(metadata), "checksum": checksum}
         # No fill value: NaN stays the only mark of a missing output, read back as is.
         encoding: dict[str, dict[str, Any]] = {name: {"_FillValue": None} for name in outputs}
         self.path.mkdir(parents=True, exist_ok=True)
@@ -189,10 +297,36 @@ class BlockStore:
             ds.to_netcdf(tmp, engine=_ENGINE, format=_NC_FORMAT, encoding=encoding)
             with open(tmp, "rb+") as fh:
                 os.fsync(fh.fileno())
+            problem = self.verify(tmp, name=final.name)
+            if problem is not None:
+                # a write that does not read back is a fault of this machine (disk, memory):
+                # stop rather than keep a block that the next resume would throw away
+                raise OSError(f"block {final.name} did not read back as written: {problem}")
             os.replace(tmp, final)
+            _fsync_dir(self.path)
         finally:
             tmp.unlink(missing_ok=True)
         return final
+
+    @staticmethod
+    def verify(path: Path, *, name: str | None = None) -> str | None:
+        """None if the block file at ``path`` is intact, else what is wrong with it.
+
+        Intact: it opens, has this :data:`FORMAT`, its sample indices are those its name
+        (``name``, default the file's own) says, and its content matches its checksum.
+        """
+        try:
+            BlockStore.read(path, name=name)
+        except DamagedBlockError as exc:
+            return str(exc)
+        return None
+
+    @staticmethod
+    def quarantine(path: Path) -> Path:
+        """Move a damaged block file aside as ``<name>.damaged`` (no longer a block file)."""
+        target = path.with_name(path.name + ".damaged")
+        os.replace(path, target)
+        return target
 
     @staticmethod
     def read_header(path: Path) -> tuple[str, str, str]:
@@ -204,39 +338,75 @@ class BlockStore:
         return str(attrs.get("format", "")), str(attrs.get("seed", "")), str(attrs.get("metadata", "{}"))
 
     @staticmethod
-    def read(path: Path, variables: Iterable[str] | None = None) -> StoredBlock:
-        """Read a block file: status, messages, and the outputs named (None: all)."""
-        m = _BLOCK_RE.match(path.name)
+    def read(path: Path, variables: Iterable[str] | None = None, *, name: str | None = None) -> StoredBlock:
+        """Read a block file: status, messages, and the outputs named (None: all).
+
+        Every output is read and the content checked against the block's checksum, so that
+        nothing damaged is returned: :class:`DamagedBlockError` (an InputError) says what
+        is wrong. ``name`` is the file name to take the block's range from (default the
+        file's own; a temporary file being verified has another).
+        """
+        m = _BLOCK_RE.match(path.name if name is None else name)
         if m is None:
             raise InputError(f"`path` must name a block file block-<start>-<stop>.nc, got {path}")
+        start, stop = int(m.group(1)), int(m.group(2))
+        label = path.name if name is None else name
         import xarray as xr
 
-        with xr.open_dataset(path, engine=_ENGINE) as ds:
-            names = [v for v in ds.data_vars if v not in RESERVED_NAMES]
-            wanted = names if variables is None else [v for v in variables if v in names]
-            block = StoredBlock(
-                start=int(m.group(1)),
-                stop=int(m.group(2)),
-                indices=ds["sample"].values.astype(np.int64),
-                status=ds["status"].values.astype(np.int8),
-                messages=tuple(str(s) for s in ds["message"].values),
-                outputs={v: np.asarray(ds[v].values, dtype=np.float64) for v in wanted},
-                shapes={v: tuple(ds[v].shape[1:]) for v in names},
-                seed=str(ds.attrs.get("seed", "")),
-                metadata=str(ds.attrs.get("metadata", "{}")),
-            )
-        return block
+        try:
+            with xr.open_dataset(path, engine=_ENGINE) as ds:
+                attrs = dict(ds.attrs)
+                names = [v for v in ds.data_vars if v not in RESERVED_NAMES]
+                indices = ds["sample"].values.astype(np.int64)
+                status = ds["status"].values.astype(np.int8)
+                messages = tuple(str(s) for s in ds["message"].values)
+                values = {v: np.asarray(ds[v].values, dtype=np.float64) for v in names}
+        except Exception as exc:  # any failure to parse is damage: the file is not trusted
+            text = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
+            raise DamagedBlockError(f"block file {label} cannot be read ({text})") from None
+        fmt = str(attrs.get("format", ""))
+        if fmt != FORMAT:
+            raise DamagedBlockError(
+                f"block file {label} has format {fmt!r}, not {FORMAT!r} (no checksum to verify it by)")
+        if not np.array_equal(indices, np.arange(start, stop)):
+            raise DamagedBlockError(f"block file {label} holds samples other than {start}..{stop - 1}")
+        seed, meta = str(attrs.get("seed", "")), str(attrs.get("metadata", "{}"))
+        expected = str(attrs.get("checksum", ""))
+        got = block_checksum(indices, status, messages, values, seed, meta)
+        if got != expected:
+            raise DamagedBlockError(
+                f"block file {label} does not match its checksum (stored {expected[:19]}..., "
+                f"content {got[:19]}...): damaged after it was written")
+        wanted = names if variables is None else [v for v in variables if v in names]
+        return StoredBlock(
+            start=start,
+            stop=stop,
+            indices=indices,
+            status=status,
+            messages=messages,
+            outputs={v: values[v] for v in wanted},
+            shapes={v: tuple(values[v].shape[1:]) for v in names},
+            seed=seed,
+            metadata=meta,
+        )
 
     @staticmethod
-    def open_outputs(paths: list[Path], shapes: Mapping[str, tuple[int, ...]]) -> xr.Dataset:
+    def open_outputs(
+        paths: list[Path], shapes: Mapping[str, tuple[int, ...]], *, stops: list[int] | None = None
+    ) -> xr.Dataset:
         """The outputs of several blocks, in the order given, as one lazy (dask) Dataset.
 
         A block without outputs (its evaluation raised) gets NaN of the ``shapes`` given.
+        ``stops``: per block, the sample index to stop before (a block used in part, a
+        resumed run shorter than the stored one); default the whole blocks.
         """
         if not paths:
             return to_dataset(np.zeros(0, dtype=np.int64), {})
         if not shapes:
             indices = np.concatenate([BlockStore.read(p, ()).indices for p in paths])
+            if stops is not None:
+                indices = np.concatenate(
+                    [np.arange(_range(p)[0], stop, dtype=np.int64) for p, stop in zip(paths, stops, strict=True)])
             return to_dataset(indices, {})
 
         import xarray as xr
@@ -264,4 +434,11 @@ class BlockStore:
             drop_variables=["status", "message"],
             preprocess=complete,
         )
+        if stops is not None and any(stop < _range(p)[1] for p, stop in zip(paths, stops, strict=True)):
+            keep, offset = [], 0
+            for p, stop in zip(paths, stops, strict=True):
+                a, b = _range(p)
+                keep.append(offset + np.arange(stop - a))
+                offset += b - a
+            ds = ds.isel(sample=np.concatenate(keep))
         return ds
