@@ -1,0 +1,243 @@
+"""Robust-design cases as data: the reference study as a case, a user's own factory, the two
+frequency routes, design variables on stiffness, element forces against closed forms, errors.
+
+References and tolerances:
+
+- the reference study as a case file against the embedded study: the same operations in the
+  same order, so the numbers are equal bit for bit (no tolerance);
+- the general (re-linearising) route against the affine one: the same linear model by two
+  computations (closed-form damping slopes vs a new linearisation at each design): equal to
+  the linearisation's finite-difference round-off, 1e-8 relative;
+- a stiffness design variable against a brute-force rebuild of the model at each design:
+  the same samples and linearisation, 1e-12 relative;
+- the quarter car's dynamic tyre load against its closed-form frequency response
+  (``quarter_car_frf``) integrated by the same quadrature: 1e-7 relative (the
+  linearisation's central differences, step 1e-6).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import textwrap
+
+import numpy as np
+import pytest
+
+from robustmbs import design as rd
+from robustmbs.errors import InputError
+from robustmbs.models import quarter_car_frf
+from robustmbs.study import (
+    CaseProblem,
+    build_case,
+    default_config,
+    load_case_config,
+    run_case,
+    run_study,
+    validate_case_config,
+)
+from robustmbs.study._case import sample_parameters
+from robustmbs.study._case_frequency import CaseBank, frequency_rule, linear_arrays
+
+TINY = dict(map_grid=3, map_samples=6, table_samples=8, time_samples=2, time_duration=8.0, time_transient=2.0,
+            robustness_levels=(0.0, 1.0), robustness_grid=2, robustness_samples=4, maxfev=12, robustness_maxfev=8)
+
+
+def quarter_case(**changes) -> dict:
+    """A quarter-car case as a dict (the tables of a TOML file)."""
+    data = {
+        "name": "quarter car test",
+        "seed": 11,
+        "model": {"factory": "quarter_car"},
+        "uncertainty": {"bodies": {"sprung": {"mass_cov": 0.1}}, "elements": {"tyre": {"stiffness_cov": 0.1}}},
+        "excitation": {"kind": "iso8608", "road_class": "C", "speed": 20.0, "tracks": [["road"]]},
+        "time": {"duration": 12.0, "transient": 2.0},
+        "design": {"variables": [
+            {"name": "damping", "init": 1500.0, "lower": 300.0, "upper": 5000.0,
+             "targets": [{"element": "suspension", "quantity": "damping"}]}]},
+        "performance": [
+            {"name": "comfort", "kind": "acceleration", "body": "sprung", "weighting": "Wk"},
+            {"name": "tyre_load", "kind": "element_force", "element": "tyre", "weighting": "none", "weight": 1e-6}],
+        "solver": {"n_frequencies": 200},
+        "budget": {**TINY, "robustness_levels": [0.0, 1.0]},
+        "execution": {"executor": "serial"},
+    }
+    for key, value in changes.items():
+        data[key] = value
+    return data
+
+
+def bank_of(case, n: int, level: float = 1.0) -> CaseBank:
+    params, mult = sample_parameters(case, np.arange(n), level)
+    arrays = linear_arrays(case, params, mult, case.d_init, slopes=case.affine)
+    return CaseBank(arrays, np.ones(n, bool), tuple(case.d_init), np.arange(n))
+
+
+@pytest.mark.slow
+def test_reference_case_file_gives_the_reference_study_numbers(tmp_path):
+    old = default_config().with_budget(**TINY).with_changes("execution", executor="serial")
+    new = load_case_config("examples/reference_case.toml", execution={"executor": "serial"}).with_budget(**TINY)
+    so = run_study(old, out=tmp_path / "old", report=False).summary
+    sn = run_case(new, out=tmp_path / "new", report=False).summary
+    assert sn["V"] == so["V"]
+    assert sn["d_opt"] == so["d_opt"]
+    for col in ("init", "opt", "init_time", "opt_time"):
+        for key in ("mean_G", "mean_G_ci", "var_G", "var_G_ci", "D", "D_ci"):
+            assert sn[col][key] == so[col][key], (col, key)
+    assert sn["robustness"]["d_opt"] == so["robustness"]["d_opt"]
+    assert sn["design_names"] == ["d3", "d5"] and sn["performance_names"] == ["G1", "G2"]
+
+
+def test_general_route_equals_the_affine_route():
+    case = build_case(validate_case_config(quarter_case()))
+    assert case.affine
+    general = dataclasses.replace(case, affine=False)
+    bank_a, bank_g = bank_of(case, 5), bank_of(general, 5)
+    ds = np.array([[1500.0], [400.0], [4200.0]])
+    Ga, oka = CaseProblem(case, speed=20.0, bank=lambda lv: bank_a, n_samples=5).performance_batch(ds)
+    Gg, okg = CaseProblem(general, speed=20.0, bank=lambda lv: bank_g, n_samples=5).performance_batch(ds)
+    assert oka.all() and okg.all()
+    np.testing.assert_allclose(Gg, Ga, rtol=1e-8)
+    # and the rank-update family of the affine route
+    Gr, _ = CaseProblem(case, speed=20.0, bank=lambda lv: bank_a, n_samples=5).performance_batch(ds, rank_update=True)
+    np.testing.assert_allclose(Gr, Ga, rtol=1e-9)
+
+
+def test_stiffness_variable_equals_a_rebuild_of_the_model_at_each_design():
+    data = quarter_case()
+    data["design"] = {"variables": [
+        {"name": "spring_rate", "init": 22000.0, "lower": 10000.0, "upper": 60000.0,
+         "targets": [{"element": "suspension", "quantity": "stiffness"}]}]}
+    case = build_case(validate_case_config(data))
+    assert not case.affine
+    ks = np.array([12000.0, 22000.0, 50000.0])
+    prob = CaseProblem(case, speed=20.0, bank=lambda lv: bank_of(case, 6), n_samples=6, scaled=True)
+    G, ok = prob.performance_batch(ks[:, None])
+    for j, k in enumerate(ks):
+        # the same case with the spring rate in the model and a dummy design (the damper at its value)
+        d = quarter_case(model={"factory": "quarter_car", "arguments": {"suspension_stiffness": float(k)}})
+        ref = build_case(validate_case_config(d))
+        Gr, okr = CaseProblem(ref, speed=20.0, bank=lambda lv, r=ref: bank_of(r, 6), n_samples=6,
+                              scaled=True).performance_batch(ref.d_init[None])
+        np.testing.assert_allclose(G[j], Gr[0], rtol=1e-12)
+        D = rd.robust_cost(G[j], case.target, ok=ok[j]).value
+        Dr = rd.robust_cost(Gr[0], ref.target, ok=okr[0]).value
+        assert D == pytest.approx(Dr, rel=1e-12)
+
+
+def test_tyre_load_against_the_closed_form_quarter_car():
+    case = build_case(validate_case_config(quarter_case()))
+    prob = CaseProblem(case, speed=20.0, bank=lambda lv: bank_of(case, 1, 0.0), n_samples=1)
+    G, ok = prob.performance(case.d_init, 0.0)
+    f, w = frequency_rule(case, 20.0)
+    h = quarter_car_frf(f, ms=300.0, mu=40.0, ks=22000.0, cs=1500.0, kt=190000.0, ct=0.0)
+    force = (190000.0 + 2j * np.pi * f * 0.0) * (1.0 - h["zu"])  # F / z_road, compression positive
+    Sr = case.excitation.road.psd_temporal(f, 20.0)
+    assert ok[0]
+    assert G[0, 1] == pytest.approx(np.sqrt(np.sum(w * np.abs(force) ** 2 * Sr)), rel=1e-7)
+
+
+def test_a_users_factory_module_through_the_cli(tmp_path):
+    from typer.testing import CliRunner
+
+    from robustmbs.cli import app
+
+    (tmp_path / "my_rig.py").write_text(textwrap.dedent('''
+        import numpy as np
+        from robustmbs import multibody as mb
+
+        def rig(mass=50.0):
+            m = mb.Model(gravity=(0, 0, -9.81), name="rig")
+            box = m.add_body("box", mass, np.eye(3), (0, 0, 0.3))
+            base = m.add_body("table", 0.0, position=(0, 0, 0))
+            m.add_joint(mb.Prismatic(m.ground, base, (0, 0, 0), (0, 0, 1), name="table_guide"))
+            m.add_joint(mb.Driving(m.ground, base, (0, 0, 0), (0, 0, 1), "shaker", name="table_drive"))
+            m.add_joint(mb.Prismatic(m.ground, box, (0, 0, 0.3), (0, 0, 1), name="box_guide"))
+            m.add_force(mb.SpringDamper(base, (0, 0, 0), box, (0, 0, 0.3), stiffness=2e4, damping=200.0,
+                                        name="isolator"))
+            return m
+    '''))
+    (tmp_path / "rig.toml").write_text(textwrap.dedent('''
+        name = "shaker rig"
+        seed = 3
+        [model]
+        factory = "my_rig:rig"
+        [uncertainty.bodies.box]
+        mass_cov = 0.1
+        [excitation]
+        kind = "psd"
+        inputs = ["shaker"]
+        f = [1.0, 50.0]
+        psd = [1e-8, 1e-8]
+        [time]
+        duration = 8.0
+        transient = 2.0
+        [[design.variables]]
+        name = "isolator_damping"
+        units = "N s/m"
+        init = 200.0
+        lower = 20.0
+        upper = 2000.0
+        targets = [{ element = "isolator", quantity = "damping" }]
+        [[performance]]
+        name = "box_vibration"
+        body = "box"
+        weighting = "none"
+        [solver]
+        n_frequencies = 100
+        band = [1.0, 50.0]
+        [budget]
+        map_grid = 5
+        map_samples = 6
+        table_samples = 8
+        time_samples = 2
+        robustness_levels = [0.0, 1.0]
+        robustness_grid = 3
+        robustness_samples = 4
+        maxfev = 12
+        robustness_maxfev = 8
+        [execution]
+        executor = "serial"
+    '''))
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["study", str(tmp_path / "rig.toml"), "--out", str(out), "--no-report"])
+    assert res.exit_code == 0, res.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["design_names"] == ["isolator_damping"] and s["performance_names"] == ["box_vibration"]
+    assert 20.0 <= s["d_opt"][0] <= 2000.0 and s["opt"]["D"] <= s["init"]["D"] * (1 + 1e-9)
+    assert "box_vibration" in (out / "table1.md").read_text()
+
+
+def test_bad_cases_get_one_error_listing_every_problem(tmp_path):
+    data = quarter_case()
+    data["design"] = {"variables": [
+        {"name": "damping", "init": 9000.0, "lower": 300.0, "upper": 5000.0,
+         "targets": [{"element": "suspension*", "quantity": "damping"}]},
+        {"name": "k", "init": 1.0, "lower": 5.0, "upper": 2.0,
+         "targets": [{"element": "spring", "quantity": "stiffness"}]}]}
+    with pytest.raises(InputError) as err:
+        validate_case_config(data)
+    msg = str(err.value)
+    assert "`init` = 9000 must lie in [300, 5000]" in msg and "inverted interval" in msg
+    # names are checked against the model, all at once, with the names that exist
+    data = quarter_case()
+    data["design"]["variables"][0]["targets"] = [{"element": "no_such_damper", "quantity": "damping"}]
+    data["performance"][0]["body"] = "chassis"
+    data["uncertainty"]["elements"] = {"tire": {"stiffness_cov": 0.1}}
+    with pytest.raises(InputError) as err:
+        build_case(validate_case_config(data))
+    msg = str(err.value)
+    assert "'no_such_damper' matches no element" in msg and "'suspension'" in msg
+    assert "body 'chassis' is not in the model" in msg and "'sprung'" in msg
+    assert "'tire' matches no element" in msg
+    with pytest.raises(InputError, match=r"module .nowhere_to_be_found. cannot be imported.*ModuleNotFoundError"):
+        build_case(validate_case_config(quarter_case(model={"factory": "nowhere_to_be_found:build"})))
+    cal = quarter_case()
+    cal["excitation"] = {**cal["excitation"], "speed": "calibrate",
+                         "calibration": {"component": "G9", "target": 1.0}}
+    with pytest.raises(InputError, match=r"`excitation\.calibration\.component` = .G9. must be one of"):
+        validate_case_config(cal)
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b"\xff\xfe binary")
+    with pytest.raises(InputError, match="must be UTF-8 text"):
+        load_case_config(bad)
