@@ -260,6 +260,22 @@ class BlockStore:
                 found[(int(m.group(1)), int(m.group(2)))] = p
         return dict(sorted(found.items()))
 
+    def clear(self) -> list[str]:
+        """Delete the store's own files (block files, ``*.damaged`` ones, a killed write's
+        temporaries) and return the names of the other files, which are left alone."""
+        if not self.path.is_dir():
+            return []
+        kept = []
+        for p in self.path.iterdir():
+            name = p.name
+            own = (_BLOCK_RE.match(name) or (name.endswith(".nc.damaged") and _BLOCK_RE.match(name[:-8]))
+                   or (name.startswith(".block-") and name.endswith(".tmp")))
+            if own and (p.is_file() or p.is_symlink()):
+                p.unlink()
+            else:
+                kept.append(name)
+        return sorted(kept)
+
     def write(
         self,
         indices: IntArray,
