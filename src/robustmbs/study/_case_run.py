@@ -394,13 +394,15 @@ def _dataset(case, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G
         "road_psd_target": (("f_road",), road["target"], {"long_name": "target PSD of the input (one-sided)"}),
         "road_psd_estimate": (("f_road",), road["psd"], {"long_name": "periodogram of road_z after the transient"}),
         "acc_f": (("f_acc",), acc_f, {"units": "Hz"}),
-        "acc_psd_init": (("g", "f_acc"), tmean[0], {**pu, "long_name": "mean PSD of each component at d_init, "
-                                                                   "time path"}),
-        "acc_psd_opt": (("g", "f_acc"), tmean[1], {**pu, "long_name": "mean PSD at d_opt, time path"}),
-        "acc_psd_init_freq": (("g", "f_acc"), psd_freq_mean[0], {**pu, "long_name": "mean PSD at d_init, "
-                                                                             "frequency path, same samples"}),
-        "acc_psd_opt_freq": (("g", "f_acc"), psd_freq_mean[1], {**pu, "long_name": "mean PSD at d_opt, "
-                                                                           "frequency path, same samples"}),
+        # the PSDs' component axis is "point" as in the reference study's results (one per
+        # performance component, named by the coordinate `point`)
+        "acc_psd_init": (("point", "f_acc"), tmean[0], {**pu, "long_name": "mean PSD of each component at "
+                                                                       "d_init, time path"}),
+        "acc_psd_opt": (("point", "f_acc"), tmean[1], {**pu, "long_name": "mean PSD at d_opt, time path"}),
+        "acc_psd_init_freq": (("point", "f_acc"), psd_freq_mean[0], {**pu, "long_name": "mean PSD at d_init, "
+                                                                                 "frequency path, same samples"}),
+        "acc_psd_opt_freq": (("point", "f_acc"), psd_freq_mean[1], {**pu, "long_name": "mean PSD at d_opt, "
+                                                                               "frequency path, same samples"}),
         "G_init": (("sample", "g"), G_tab[0], {"long_name": "G at d_init, frequency path"}),
         "G_opt": (("sample", "g"), G_tab[1], {"long_name": "G at d_opt, frequency path"}),
         "G_init_time": (("sample_time", "g"), G_time[:, 0], {"long_name": "G at d_init, time path"}),
@@ -427,8 +429,8 @@ def _dataset(case, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G
         for key, suffix in (("D", ""), ("lo", "_lo"), ("hi", "_hi")):
             data[f"conv_D_{name}{suffix}"] = (("conv",), conv[key][:n_conv], {})
     ds = xr.Dataset({k: xr.Variable(dd, np.asarray(v), attrs) for k, (dd, v, attrs) in data.items()})
-    ds = ds.assign_coords(g=list(case.performance_names), design=list(case.design_names),
-                          g_units=("g", units))
+    ds = ds.assign_coords(g=list(case.performance_names), point=list(case.performance_names),
+                          design=list(case.design_names), g_units=("g", units))
     ds.attrs.update({"title": f"robustmbs robust-design study: {case.config.name}",
                      "V": np.nan if summary["V"] is None else summary["V"], "V_units": "m/s",
                      "d_init": summary["d_init"], "d_opt": summary["d_opt"], "seed": case.config.seed,
