@@ -181,3 +181,31 @@ def test_process_executor_refuses_bad_arguments():
         ProcessExecutor(2, max_in_flight=0)
     with pytest.raises(InputError, match=r"`address` must be a scheduler address"):
         DaskExecutor(address=8786)
+
+
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:9", "no-such-scheme://x:1", "tcp://"])
+def test_a_bad_scheduler_address_is_one_clear_error(address):
+    with pytest.raises(InputError, match=r"`scheduler` address .* could not be reached .*a Dask scheduler runs"):
+        DaskExecutor(address=address, connect_timeout=2.0)
+
+
+def test_a_cluster_without_live_workers_stops_and_stays_resumable(importable, tmp_path):
+    from distributed import LocalCluster
+
+    from robustmbs.errors import SimulationError
+
+    kw = dict(n_samples=12, seed=3, block_size=4, store=tmp_path / "s")
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=":0") as cluster:
+        with DaskExecutor(address=cluster.scheduler_address, no_worker_timeout=1.0) as ex:
+            with pytest.raises(SimulationError, match=r"no live Dask worker at \S+ for 1 s with items pending.*resume the run"):
+                run_monte_carlo(Oscillator(), executor=ex, **kw)
+    res = run_monte_carlo(Oscillator(), executor=SerialExecutor(), resume=True, **kw)
+    ref = run_monte_carlo(Oscillator(), executor=SerialExecutor(), n_samples=12, seed=3, block_size=4)
+    assert res.outputs.identical(ref.outputs)
+
+
+def test_dask_executor_refuses_bad_settings():
+    with pytest.raises(InputError, match=r"`retries` must be an integer >= 0, got -1"):
+        DaskExecutor(address="tcp://127.0.0.1:9", retries=-1)
+    with pytest.raises(InputError, match=r"`no_worker_timeout` must be"):
+        DaskExecutor(address="tcp://127.0.0.1:9", no_worker_timeout=0)

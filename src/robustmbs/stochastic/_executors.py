@@ -22,8 +22,8 @@ from collections.abc import Callable, Iterable, Iterator
 from types import TracebackType
 from typing import Any, Literal, Protocol, TypeVar, runtime_checkable
 
-from robustmbs._validation import check_count
-from robustmbs.errors import InputError
+from robustmbs._validation import check_count, check_positive
+from robustmbs.errors import InputError, SimulationError
 
 __all__ = ["DaskExecutor", "Executor", "ProcessExecutor", "SerialExecutor", "make_executor"]
 
@@ -238,6 +238,19 @@ class DaskExecutor(_ContextManager):
     max_in_flight : int, optional
         Most items submitted and not yet handed back (default: twice the cluster's threads,
         counted again as items finish, so that a cluster still growing gets used).
+    retries : int, optional
+        Times an item is run again, >= 0 (default 3): after an exception in ``fn``
+        (distributed's ``retries=``; the Monte Carlo driver's evaluator turns every exception
+        but an InputError into data, so this covers transient faults of the worker), and,
+        for the local cluster, after the worker running it was lost (killed, out of memory:
+        the scheduler's ``allowed-failures``; a remote scheduler keeps its own setting).
+    no_worker_timeout : float, optional
+        Seconds (> 0, default 120) that the cluster may have no live worker while items are
+        pending before :meth:`map_unordered` stops with a
+        :class:`~robustmbs.errors.SimulationError` saying so; the items handed back until
+        then are kept (the driver's store: the run resumes where it stopped).
+    connect_timeout : float, optional
+        Seconds (> 0, default 10) to reach the scheduler at ``address``.
 
     Notes
     -----
@@ -261,6 +274,9 @@ class DaskExecutor(_ContextManager):
         *,
         threads_per_worker: int = 1,
         max_in_flight: int | None = None,
+        retries: int = 3,
+        no_worker_timeout: float = 120.0,
+        connect_timeout: float = 10.0,
     ) -> None:
         from distributed import Client, LocalCluster
 
@@ -268,18 +284,24 @@ class DaskExecutor(_ContextManager):
             raise InputError(f"`address` must be a scheduler address string or None, got {address!r}")
         self.n_workers = check_count("n_workers", n_workers)
         threads = check_count("threads_per_worker", threads_per_worker)
+        self.retries = check_count("retries", retries, 0)
+        self.no_worker_timeout = check_positive("no_worker_timeout", no_worker_timeout, "s")
+        connect_timeout = check_positive("connect_timeout", connect_timeout, "s")
         self._cluster: Any = None
         if address is None:
+            import dask
+
             # Any free port for the HTTP server: the default 8787 warns when taken (another cluster).
-            self._cluster = LocalCluster(
-                n_workers=self.n_workers,
-                threads_per_worker=threads,
-                processes=True,
-                dashboard_address=":0",
-            )
+            with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}):
+                self._cluster = LocalCluster(
+                    n_workers=self.n_workers,
+                    threads_per_worker=threads,
+                    processes=True,
+                    dashboard_address=":0",
+                )
             self._client: Any = Client(self._cluster)
         else:
-            self._client = Client(address)
+            self._client = _connect(Client, address, connect_timeout)
         self.max_in_flight = None if max_in_flight is None else check_count("max_in_flight", max_in_flight)
         self.address = address
 
@@ -287,7 +309,7 @@ class DaskExecutor(_ContextManager):
         if self.max_in_flight is not None:
             return self.max_in_flight
         # Asked again at each refill: a batch-system cluster grows as its jobs start.
-        return 2 * max(1, sum(self._client.nthreads().values()))
+        return 2 * max(1, self._live_threads())
 
     @property
     def client(self) -> Any:
@@ -309,32 +331,75 @@ class DaskExecutor(_ContextManager):
         return self._map(fn, items)
 
     def _map(self, fn: Callable[[T], R], items: Iterable[T]) -> Iterator[tuple[T, R]]:
-        from distributed import as_completed
+        from distributed import KilledWorker
 
         client = self._client
         source = iter(items)
         pending: dict[Any, T] = {}
-        queue = as_completed()
 
         def submit_next() -> None:
             item = next(source, _END)
             if item is not _END:
-                fut = client.submit(fn, item, pure=False)
+                fut = client.submit(fn, item, pure=False, retries=self.retries)
                 pending[fut] = item
-                queue.add(fut)
 
         try:
             for _ in range(self._limit()):
                 submit_next()
-            for fut in queue:
+            while pending:
+                fut = self._next_done(pending)
                 item = pending.pop(fut)
-                result = fut.result()
+                try:
+                    result = fut.result()
+                except KilledWorker as exc:
+                    raise SimulationError(
+                        f"an item was lost with its Dask worker {self.retries + 1} times "
+                        f"(retries={self.retries}): {exc}; the workers may be running out of "
+                        "memory (fewer threads per worker, smaller blocks) - the items handed "
+                        "back so far are kept: resume the run") from None
                 for _ in range(max(1, self._limit() - len(pending))):
                     submit_next()
                 yield item, result
         finally:
             if pending:
                 client.cancel(list(pending))
+
+    def _next_done(self, pending: dict[Any, Any]) -> Any:
+        """A finished future of ``pending``; SimulationError after ``no_worker_timeout`` s
+        without a live worker (a cluster whose workers all died would otherwise wait for
+        ever). Waits in slices of at most 1 s, asking the scheduler for workers in between."""
+        import time
+
+        from distributed import wait
+
+        since: float | None = None
+        poll = min(1.0, self.no_worker_timeout / 4)
+        while True:
+            for fut in pending:
+                if fut.done():
+                    return fut
+            try:
+                wait(list(pending), timeout=poll, return_when="FIRST_COMPLETED")
+                continue
+            except TimeoutError:
+                pass
+            if self._live_threads() > 0:
+                since = None
+                continue
+            now = time.monotonic()
+            since = now if since is None else since
+            if now - since >= self.no_worker_timeout:
+                where = self.address if self.address is not None else "the local cluster"
+                raise SimulationError(
+                    f"no live Dask worker at {where} for {self.no_worker_timeout:g} s with "
+                    "items pending: start workers (or a new cluster) and resume the run; the "
+                    "items handed back so far are kept")
+
+    def _live_threads(self) -> int:
+        try:
+            return int(sum(self._client.nthreads().values()))
+        except Exception:  # the scheduler itself unreachable: no live worker either
+            return 0
 
     def close(self) -> None:
         """Disconnect; also shut the local cluster down if this executor started it."""
@@ -348,6 +413,31 @@ class DaskExecutor(_ContextManager):
     def __repr__(self) -> str:
         where = self.address if self.address is not None else f"local, {self.n_workers} workers"
         return f"DaskExecutor({where})"
+
+
+def _connect(client_cls: Any, address: str, timeout: float) -> Any:
+    """A Client of the scheduler at ``address``, or one InputError that says why not."""
+    from distributed.comm import parse_address
+    from distributed.comm.registry import backends
+
+    # a malformed address is refused before a Client is made: a Client failing on one
+    # leaves a coroutine that is never awaited behind it
+    try:
+        scheme, location = parse_address(address)
+    except Exception:  # parse_address raises ValueError or TypeError on malformed input
+        scheme, location = "", ""
+    if scheme not in backends or not location.strip(":/"):
+        raise InputError(
+            f"`scheduler` address {address!r} could not be reached (not an address: expected "
+            f"'<scheme>://<host>:<port>' with a scheme of {sorted(backends)}): check the address "
+            "(e.g. 'tcp://10.0.0.5:8786') and that a Dask scheduler runs there")
+    try:
+        return client_cls(address, timeout=timeout)
+    except Exception as exc:  # malformed, closed, refused, timed out: one clear error
+        text = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
+        raise InputError(
+            f"`scheduler` address {address!r} could not be reached ({text}): check the address "
+            "(e.g. 'tcp://10.0.0.5:8786') and that a Dask scheduler runs there") from None
 
 
 def make_executor(
