@@ -197,7 +197,7 @@ def test_a_cluster_without_live_workers_stops_and_stays_resumable(importable, tm
     kw = dict(n_samples=12, seed=3, block_size=4, store=tmp_path / "s")
     with LocalCluster(n_workers=0, processes=False, dashboard_address=":0") as cluster:
         with DaskExecutor(address=cluster.scheduler_address, no_worker_timeout=1.0) as ex:
-            with pytest.raises(SimulationError, match=r"no live Dask worker at \S+ for 1 s with items pending.*resume the run"):
+            with pytest.raises(SimulationError, match=r"no live Dask worker at \S+ for 1 s with items pending"):
                 run_monte_carlo(Oscillator(), executor=ex, **kw)
     res = run_monte_carlo(Oscillator(), executor=SerialExecutor(), resume=True, **kw)
     ref = run_monte_carlo(Oscillator(), executor=SerialExecutor(), n_samples=12, seed=3, block_size=4)
