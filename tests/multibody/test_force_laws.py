@@ -151,6 +151,6 @@ def test_dissipated_energy_is_accounted_for():
     lost = scipy.integrate.simpson(power, x=res.t)
     E = res.energy("total")
     assert lost > 0.05 * (E[0] - E.min() + lost)  # the dampers take a real share
-    # measured 1.5e-5: RK4's and Simpson's errors at dt = 1 ms, not a missing damper (the
-    # smallest, the Cartesian one, takes more than 1e-3 of it)
+    # measured 1.5e-5: RK4's and Simpson's errors at dt = 1 ms (a missing or wrong damper
+    # term would show at the percent level)
     assert abs((E[0] - E[-1]) - lost) < 1e-4 * abs(lost)
