@@ -1,0 +1,109 @@
+"""The first ``robustmbs study`` on a fresh install against the second: wall time, compile included.
+
+Each run is the command line in a subprocess, as a user types it, with ``NUMBA_CACHE_DIR``
+pointing at a new empty folder: the first run finds no compiled kernel (a fresh clone or a
+fresh ``pip install``), the second finds the first one's. ``--compare`` adds a first run with
+``--no-compile-ahead`` (the kernels compiled one after the other as the stages reach them,
+as before issue 14), in its own empty cache. Stage times come from each run's summary.json.
+
+Usage::
+
+    python benchmarks/bench_first_run.py                # the reference study, first and second run
+    python benchmarks/bench_first_run.py --quick        # a tiny budget: compile time dominates
+    python benchmarks/bench_first_run.py --quick --compare
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _common import machine_note
+
+QUICK = """
+seed = 3
+[road]
+speed = 6.0
+transient = 1.0
+fade_in = 0.5
+[budget]
+map_grid = 3
+map_samples = 8
+table_samples = 8
+time_samples = 2
+time_duration = 6.0
+time_dt = 0.001953125
+time_transient = 1.0
+robustness_levels = [0.0, 1.0]
+robustness_grid = 2
+robustness_samples = 4
+maxfev = 10
+robustness_maxfev = 5
+[execution]
+executor = "process"
+workers = 2
+"""
+
+
+def run(tmp: Path, label: str, cache: Path, study: Path | None, extra: list[str],
+        src: Path | None = None) -> dict[str, float]:
+    out = tmp / f"out-{label.split()[0]}-{len(list(tmp.iterdir()))}"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "COLUMNS": "200"}
+    if src is not None:  # the fresh clone's package ahead of any installed one
+        env["PYTHONPATH"] = str(src)
+    cmd = [sys.executable, "-m", "robustmbs", "study", *([str(study)] if study else []), "--out", str(out),
+           "--no-report", *extra]
+    t0 = time.perf_counter()
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False, cwd=tmp)
+    wall = time.perf_counter() - t0
+    if res.returncode != 0:
+        raise SystemExit(f"{label}: {' '.join(cmd)} failed:\n{res.stdout}\n{res.stderr}")
+    compiled = [ln for ln in res.stderr.splitlines() if ln.startswith(("compiled the numba", "compiling the"))]
+    stages = json.loads((out / "summary.json").read_text())["timings_s"]
+    print(f"{label:<28} wall {wall:6.1f} s   stages {stages.get('total', float('nan')):6.1f} s   "
+          + "  ".join(f"{k} {v:.1f}" for k, v in stages.items() if k != "total"))
+    for line in compiled:
+        print(f"{'':<28} {line}")
+    return {"wall": wall, **stages}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="a tiny budget (compile time dominates)")
+    ap.add_argument("--compare", action="store_true", help="also a first run without --compile-ahead")
+    ap.add_argument("--clone", action="store_true",
+                    help="run a fresh clone of HEAD (git archive), so that edits to the working tree during the "
+                         "runs cannot invalidate the cache between them")
+    args = ap.parse_args()
+    print(machine_note())
+    with tempfile.TemporaryDirectory(prefix="bench-first-run-") as t:
+        tmp = Path(t)
+        src = None
+        if args.clone:
+            root = Path(__file__).resolve().parents[1]
+            archive = subprocess.run(["git", "-C", str(root), "archive", "HEAD", "src"], capture_output=True,
+                                     check=True).stdout
+            subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive, check=True)
+            src = tmp / "src"
+            head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                                  text=True, check=True).stdout.strip()
+            print(f"fresh clone of {head}")
+        study = None
+        if args.quick:
+            study = tmp / "quick.toml"
+            study.write_text(QUICK, encoding="utf-8")
+        cache = tmp / "numba-cache"
+        run(tmp, "first run (empty cache)", cache, study, [], src)
+        run(tmp, "second run (cache warm)", cache, study, [], src)
+        if args.compare:
+            run(tmp, "first run, no compile-ahead", tmp / "numba-cache-2", study, ["--no-compile-ahead"], src)
+
+
+if __name__ == "__main__":
+    main()
