@@ -374,3 +374,25 @@ def test_seed_may_exceed_64_bits(tmp_path):
     assert res.seed == big
     again = serial(Uniforms(), n_samples=4, seed=big, store=tmp_path / "s", resume=True)
     assert again.n_loaded == 4 and math.isfinite(again.mean("u").value)
+
+
+def test_memory_estimate_counts_results_and_worker_buffers_and_refuses_too_much():
+    from robustmbs.stochastic import check_memory, estimate_memory
+
+    est = estimate_memory(n_samples=10**6, values_per_sample=100, block_size=64, workers=4,
+                          work_per_sample=10**6)
+    assert est.results == 10**6 * 100 * 8 and est.workers == 4 * 64 * 10**6
+    assert est.total == est.results + est.workers
+    streamed = estimate_memory(n_samples=10**6, values_per_sample=100, block_size=64, workers=4,
+                               keep_in_memory=False)
+    assert streamed.results == 0
+    # --samples 1e12 on a record of 8193 frequencies x 2 outputs: refused before any work
+    huge = estimate_memory(n_samples=10**12, values_per_sample=2 * 8193, block_size=32, workers=2)
+    assert huge.available is not None and huge.available > 0
+    with pytest.raises(InputError, match=r"^the time-domain stage needs about .* GiB of memory .*"
+                                         r"reduce the number of samples"):
+        check_memory(huge, what="the time-domain stage")
+    small = estimate_memory(n_samples=16, values_per_sample=2 * 8193, block_size=8, workers=2)
+    assert check_memory(small) is small
+    with pytest.raises(InputError, match=r"`values_per_sample` must be an integer >= 0, got -1"):
+        estimate_memory(n_samples=1, values_per_sample=-1, block_size=1, workers=1)

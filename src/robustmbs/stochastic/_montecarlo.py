@@ -68,12 +68,15 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BlockResult",
+    "MemoryEstimate",
     "MonteCarloResult",
     "NullProgress",
     "Progress",
     "SampleBlock",
     "SampleStatus",
     "StoppingRule",
+    "check_memory",
+    "estimate_memory",
     "load_monte_carlo",
     "run_monte_carlo",
 ]
@@ -968,3 +971,124 @@ def _next(results: Any) -> tuple[SampleBlock, BlockResult]:
         ) from None
 
 
+
+
+@dataclass(frozen=True)
+class MemoryEstimate:
+    """What a Monte Carlo request needs in memory, in bytes, before any work.
+
+    Attributes
+    ----------
+    results : int
+        The outputs kept for the result: ``n_samples x values_per_sample x 8`` (float64).
+    workers : int
+        Per-worker buffers: ``workers x block_size x work_per_sample`` (the evaluator's
+        working arrays for one block, e.g. the records of a time integration).
+    total : int
+        ``results + workers``.
+    available : int or None
+        The machine's available memory (psutil), None where it cannot be known.
+    """
+
+    results: int
+    workers: int
+    total: int
+    available: int | None
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.3g} GiB"
+
+
+def estimate_memory(
+    *,
+    n_samples: int,
+    values_per_sample: int,
+    block_size: int,
+    workers: int,
+    work_per_sample: int = 0,
+    keep_in_memory: bool = True,
+) -> MemoryEstimate:
+    """Memory a Monte Carlo request needs: the kept results and the workers' block buffers.
+
+    Parameters
+    ----------
+    n_samples : int
+        Samples requested, >= 1.
+    values_per_sample : int
+        Float64 values each sample keeps in the result, >= 0 (e.g. outputs x frequencies;
+        a record of ``n_t`` steps of ``k`` channels is ``n_t * k``).
+    block_size : int
+        Samples per block, >= 1 (what one worker holds at once).
+    workers : int
+        Workers evaluating blocks at the same time, >= 1.
+    work_per_sample : int, optional
+        Bytes of working arrays the evaluator needs per sample of a block, >= 0 (e.g. the
+        time histories of a simulation: steps x channels x 8).
+    keep_in_memory : bool, optional
+        False: the results stream to a store and are not held (``results`` is then 0).
+
+    Returns
+    -------
+    MemoryEstimate
+
+    Examples
+    --------
+    >>> est = estimate_memory(n_samples=1000, values_per_sample=2 * 8193, block_size=32, workers=2,
+    ...                       work_per_sample=51201 * 6 * 8)
+    >>> round(est.results / 2**20), round(est.workers / 2**20)
+    (125, 150)
+    """
+    n_samples = check_count("n_samples", n_samples)
+    values = check_count("values_per_sample", values_per_sample, 0)
+    block_size = check_count("block_size", block_size)
+    workers = check_count("workers", workers)
+    work = check_count("work_per_sample", work_per_sample, 0)
+    results = n_samples * values * 8 if keep_in_memory else 0
+    buffers = workers * min(block_size, n_samples) * work
+    return MemoryEstimate(results, buffers, results + buffers, _available_memory())
+
+
+def _available_memory() -> int | None:
+    try:
+        import psutil
+    except ImportError:  # psutil comes with distributed; without it nothing is known
+        return None
+    return int(psutil.virtual_memory().available)
+
+
+def check_memory(estimate: MemoryEstimate, *, fraction: float = 0.8, what: str = "the request") -> MemoryEstimate:
+    """Raise InputError, with the figures and what to change, if ``estimate`` exceeds
+    ``fraction`` of the available memory; return it otherwise (or when unknown).
+
+    Parameters
+    ----------
+    estimate : MemoryEstimate
+        From :func:`estimate_memory`.
+    fraction : float, optional
+        Share of the available memory a run may take, in (0, 1] (default 0.8: the rest for
+        the interpreter, the libraries and the operating system).
+    what : str, optional
+        Named in the message (e.g. "the time-domain stage").
+
+    Examples
+    --------
+    >>> est = MemoryEstimate(results=2**50, workers=0, total=2**50, available=2**34)
+    >>> check_memory(est)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    robustmbs.errors.InputError: the request needs about 1.05e+06 GiB of memory (...), more than 80 % of the 16 GiB ...
+    """
+    if not isinstance(estimate, MemoryEstimate):
+        raise InputError(f"`estimate` must be a MemoryEstimate, got {estimate!r}")
+    if not 0.0 < fraction <= 1.0:
+        raise InputError(f"`fraction` must be in (0, 1], got {fraction!r}")
+    if estimate.available is None or estimate.total <= fraction * estimate.available:
+        return estimate
+    raise InputError(
+        f"{what} needs about {_gib(estimate.total)} of memory (results {_gib(estimate.results)}, "
+        f"workers' buffers {_gib(estimate.workers)}), more than {100 * fraction:.0f} % of the "
+        f"{_gib(estimate.available)} available: reduce the number of samples, the record length "
+        "(duration / dt) or the outputs kept, stream the results to a store (keep_in_memory=False), "
+        "or use fewer workers or smaller blocks"
+    )
