@@ -12,7 +12,11 @@ Bodies are ordered dynamic (mass > 0) first, then massless ("kinematic") ones; i
 (Nikravesh 1988, ch. 11; Haug 1989, ch. 9: every lower-pair joint is a set of these.)
 A spherical joint is three ``dot2`` along the axes of body i; a revolute joint adds two
 ``dot1``; a prismatic joint is three ``dot1`` and two ``dot2``; a fixed joint three of each;
-a driving constraint one ``dot2`` with ``f(t)``.
+a driving constraint one ``dot2`` with ``f(t)``. A cylindrical joint is two ``dot1`` and two
+``dot2``, a universal joint three ``dot2`` and one ``dot1``, a planar joint two ``dot1`` and
+one ``dot2``, point-on-line two ``dot2``, point-on-plane one. A third primitive, the angle
+row of a revolute joint's :class:`JointDriver`, ``atan2(c_i . b_j, a_i . b_j) = f(t)``, is
+stored among the ``dot1`` rows (``_Prims.angle``; its error wrapped to [-pi, pi)).
 
 Equations of motion (the paper's Eq. 1, Newton-Euler form)
 ----------------------------------------------------------

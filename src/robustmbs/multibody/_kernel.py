@@ -62,9 +62,18 @@ vectorised and cheap). The massless bodies' motion is computed in the kernel rat
 90 us per time point and sample (16 s per 256-step chunk of 64 samples), more than the whole
 compiled step; the kernel's version is tested against it.
 
+Force laws given as data (:mod:`robustmbs.multibody._laws`: polynomials, monotone cubic
+tables, bump stops) in nonlinear point-to-point and torsional elements, and applied loads
+scaled by a time function, are compiled (:func:`_law`, :func:`_forces`): the loads' time
+functions are extra columns of the drive table, after the driving constraints'. Angle rows
+(``JointDriver`` of a revolute joint) are row type 2 (:func:`_row`): ``atan2`` of two
+``dot1`` products, the error wrapped to [-pi, pi) in :func:`_cterms`. Measured
+(benchmarks/bench_engine.py, a 7-link chain with a constant torque and tabulated laws): 121
+us per step against 16 ms on the numpy path (134x), the same positions to 2e-17 m.
+
 Not supported (the caller falls back to numpy and says why, see :func:`unsupported_reason`):
 force elements given by Python callables (actuators, point-to-point actuators, spring-dampers
-with a nonlinear ``law``) and saved energies.
+with a nonlinear ``law``: the slow escape hatch) and saved energies.
 """
 
 from __future__ import annotations
