@@ -65,7 +65,7 @@ class Polynomial(Law):
     Examples
     --------
     >>> law = Polynomial(1000.0, 0.0, 1e6)
-    >>> float(law.value(np.array(0.01))), float(law.potential(np.array(0.01)))
+    >>> round(float(law.value(np.array(0.01))), 12), round(float(law.potential(np.array(0.01))), 12)
     (11.0, 0.0525)
     """
 
@@ -117,8 +117,8 @@ class Tabulated(Law):
     Examples
     --------
     >>> law = Tabulated([-1.0, 0.0, 0.5, 1.0], [-800.0, 0.0, 300.0, 500.0])
-    >>> [round(float(v), 6) for v in law.value(np.array([0.0, 0.5, 2.0]))]
-    [0.0, 300.0, 900.0]
+    >>> [round(float(v), 6) for v in law.value(np.array([0.0, 0.5, 2.0]))]  # end slope 300
+    [0.0, 300.0, 800.0]
     """
 
     x: np.ndarray
@@ -213,7 +213,7 @@ class BumpStop(Law):
     Examples
     --------
     >>> stop = BumpStop(0.02, 1e5, 1.0)
-    >>> [float(v) for v in stop.value(np.array([0.0, -0.03]))]
+    >>> [round(float(v), 9) for v in stop.value(np.array([0.0, -0.03]))]
     [0.0, -1000.0]
     """
 
@@ -243,7 +243,7 @@ class BumpStop(Law):
     def value(self, x):
         s = self._sign
         pen = np.maximum(0.0, s * np.asarray(x, dtype=float) - self.clearance)
-        return s * self.stiffness * pen ** self.exponent
+        return s * self.stiffness * pen ** self.exponent + 0.0  # no -0.0 out of contact
 
     def potential(self, x):
         s = self._sign

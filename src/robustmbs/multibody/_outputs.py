@@ -51,7 +51,7 @@ def cardan_angles(p) -> np.ndarray:
 
     Examples
     --------
-    >>> cardan_angles(np.array([np.cos(0.25), 0, 0, np.sin(0.25)])).round(6)
+    >>> cardan_angles(np.array([np.cos(0.25), 0, 0, np.sin(0.25)])).round(6) + 0.0
     array([0.5, 0. , 0. ])
     """
     R = rotation_matrix(p)
