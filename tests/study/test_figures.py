@@ -187,9 +187,12 @@ def test_every_figure_is_written_as_valid_png_and_pdf(results):
     out, files = results
     assert list(files) == list(FIGURE_NAMES) and files.skipped == {}
     for name in FIGURE_NAMES:
-        assert [p.name for p in files[name]] == [f"{name}.png", f"{name}.pdf"]
-        png, pdf = (p.read_bytes() for p in files[name])
+        assert [p.name for p in files[name]] == [f"{name}.png", f"{name}.pdf", f"{name}.svg"]
+        png, pdf, svg = (p.read_bytes() for p in files[name])
         assert png.startswith(PNG_MAGIC) and pdf.startswith(PDF_MAGIC)
+        # an SVG the report can inline: one root element, text kept as text, under 1.5 MB
+        assert svg.startswith(b"<?xml") and svg.count(b"<svg") == 1 and b"<text" in svg, name
+        assert len(svg) < 1_500_000, (name, len(svg))
         assert pdf.rstrip().endswith(b"%%EOF")
         # a drawn figure with axes, text and lines is tens of kB; an empty canvas is ~5 kB
         assert len(png) > 20_000 and len(pdf) > 5_000, name
@@ -221,6 +224,55 @@ def test_every_panel_has_title_labels_with_units_and_a_legend(results):
                 assert "[" in ax.get_xlabel() and "]" in ax.get_xlabel(), (spec.name, ax.get_xlabel())
             assert "[" in panels[0].get_ylabel(), (spec.name, panels[0].get_ylabel())
             assert any(ax.get_legend() for ax in panels) or fig.legends, spec.name
+
+
+def test_cost_map_markers_are_named_outside_the_axes(results):
+    # the labels once drawn beside the markers covered the two optima's markers (issue 14)
+    import matplotlib as mpl
+
+    from robustmbs.study import _figures
+
+    r = _figures._Results(*_figures.load_results(results[0]))
+    with mpl.rc_context(_figures._RC):
+        fig, _ = _figures._fig6_cost_map(r)
+    fig.draw_without_rendering()
+    ax = fig.axes[0]
+    assert not ax.texts and ax.get_legend() is None  # nothing drawn over the map
+    (legend,) = fig.legends
+    names = [t.get_text() for t in legend.get_texts()]
+    assert any(n.startswith("d_opt = (702, 655)") for n in names) and any(n.startswith("paper d_opt") for n in names)
+    box = ax.get_window_extent()
+    assert legend.get_window_extent().y1 <= box.y0 + 1.0  # below the axes, not over them
+
+
+def test_names_come_from_the_case(tmp_path):
+    # a user's case: three design variables, one component, no paper: names from summary["case"]
+    write_results(tmp_path, keep=("G_init",))
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary.pop("paper", None)
+    summary["case"] = {"design_variables": [{"name": n, "units": "N/m", "lower": 1.0, "upper": 2.0}
+                                            for n in ("k1", "k2", "k3")],
+                       "performance": [{"name": "peak", "units": "m", "target": 0.0, "weight": 1.0}]}
+    summary["d_init"], summary["d_opt"] = [1.2, 1.5, 1.7], [1.1, 1.4, 1.9]
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    rng = np.random.default_rng(1)
+    ds = xr.Dataset({"G_init": (("sample", "g"), rng.normal(1.0, 0.1, (50, 1))),
+                     "G_opt": (("sample", "g"), rng.normal(0.8, 0.1, (50, 1))),
+                     "rob_level": ("level", [0.0, 1.0]), "rob_D_opt": ("level", [0.5, 0.6]),
+                     "rob_d_opt": (("level", "k"), [[1.1, 1.4, 1.9], [1.1, 1.5, 1.8]])})
+    (tmp_path / "study.nc").unlink()
+    ds.to_netcdf(tmp_path / "study.nc", engine="scipy")
+    import matplotlib as mpl
+
+    from robustmbs.study import _figures
+
+    r = _figures._Results(*_figures.load_results(tmp_path))
+    with mpl.rc_context(_figures._RC):
+        fig7, cap7 = _figures._fig7_pdfs(r)
+        rob, _ = _figures._fig_robustness(r)
+    assert len(fig7.axes) == 1 and fig7.axes[0].get_xlabel() == "peak [m]" and "Fig. 7" not in cap7
+    labels = rob.axes[0].get_legend_handles_labels()[1]
+    assert labels == ["k1", "k2", "k3"]  # no paper markers for a user's case
 
 
 def test_index_records_files_and_captions(results):

@@ -6,7 +6,6 @@ The results directory is the synthetic, contract-shaped one of test_figures.py (
 
 from __future__ import annotations
 
-import base64
 import html
 import importlib.util
 import json
@@ -24,7 +23,6 @@ _synthetic = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_synthetic)
 write_results = _synthetic.write_results
 
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 class _Collect(HTMLParser):
@@ -54,29 +52,31 @@ def test_report_is_written_and_parses(report):
     p = _Collect()
     p.feed(page)
     tags = [t for t, _ in p.tags]
-    # self-contained: no script, no external style sheet, no remote image
-    assert "script" not in tags and not any(t == "link" for t in tags)
+    # self-contained: one inline script (the table sorter), no external style sheet, script or image
+    assert tags.count("script") == 1 and not any(t == "link" for t in tags)
     for tag, attrs in p.tags:
-        if tag == "img":
-            assert attrs["src"].startswith("data:image/png;base64,")
+        assert "src" not in attrs or attrs["src"].startswith("data:"), (tag, attrs)
+        assert not str(attrs.get("href", "")).startswith(("http:", "https:", "//")), (tag, attrs)
+    # the summary comes first, the details after it, folded
+    assert page.index('id="summary"') < page.index("<details")
+    assert page.count("<details") >= 8 and 'class="sortable"' in page
 
 
-def test_every_figure_is_embedded_as_decodable_png(report):
+def test_every_figure_is_embedded_as_inline_svg(report):
     out, _, page = report
     p = _Collect()
     p.feed(page)
     figures = {a["id"] for t, a in p.tags if t == "figure"}
     assert figures == set(FIGURE_NAMES)
-    images = [a["src"] for t, a in p.tags if t == "img"]
-    assert len(images) == len(FIGURE_NAMES)
-    for src in images:
-        png = base64.b64decode(src.split(",", 1)[1], validate=True)
-        assert png.startswith(PNG_MAGIC) and len(png) > 20_000
-    # the embedded bytes are the files make_figures wrote, and every PDF is linked
-    first = base64.b64decode(images[0].split(",", 1)[1])
-    assert first == (out / "figures" / f"{FIGURE_NAMES[0]}.png").read_bytes()
+    svgs = [a for t, a in p.tags if t == "svg"]
+    assert len(svgs) == len(FIGURE_NAMES) and all(a.get("role") == "img" and a.get("viewbox") for a in svgs)
+    assert "<?xml" not in page and "<!DOCTYPE svg" not in page  # the prologs of the files are not in the page
+    # the embedded markup is the file make_figures wrote, and every PNG and PDF is linked
+    first = (out / "figures" / f"{FIGURE_NAMES[0]}.svg").read_text(encoding="utf-8")
+    body = first[first.index("<svg") + 4:first.rindex("</svg>")]
+    assert body in page
     links = {a["href"] for t, a in p.tags if t == "a"}
-    assert {f"figures/{n}.pdf" for n in FIGURE_NAMES} <= links
+    assert {f"figures/{n}.pdf" for n in FIGURE_NAMES} | {f"figures/{n}.png" for n in FIGURE_NAMES} <= links
     assert {"summary.json", "study.nc", "table1.md", "table1.csv"} <= links
     assert page.count("<figcaption>") == len(FIGURE_NAMES)
 

@@ -29,12 +29,15 @@ from matplotlib.ticker import MaxNLocator
 from robustmbs.errors import InputError
 from robustmbs.study._paper import PAPER
 
-__all__ = ["FIGURE_NAMES", "FIGURE_TITLES", "FigureFiles", "load_results", "make_figures"]
+__all__ = ["FIGURE_NAMES", "FIGURE_TITLES", "FigureFiles", "design_variables", "load_results", "make_figures",
+           "paper_results", "performance_components"]
 
 #: Report size: the page width of a one-column report at a readable 150 dpi.
 _FIGSIZE = (6.4, 4.0)
 _DPI = 150
 _FORMATS = ("png", "pdf", "svg")
+#: What :func:`make_figures` writes by default: SVG for the report's page, PNG and PDF as files.
+_DEFAULT_FORMATS = ("png", "pdf", "svg")
 _INDEX = "index.json"
 
 #: Applied with ``matplotlib.rc_context`` only while drawing, then restored.
@@ -49,7 +52,14 @@ _RC: dict[str, Any] = {
     "grid.alpha": 0.3,
     "grid.linewidth": 0.5,
     "savefig.dpi": _DPI,
+    # SVG text stays text (crisp, searchable, small) and ids are reproducible between runs
+    "svg.fonttype": "none",
+    "svg.hashsalt": "robustmbs",
 }
+
+#: Lines longer than this are rasterised inside the vector formats (a 100 s record at 100 Hz
+#: is 10 000 points: as SVG paths it would weigh megabytes in the report).
+_RASTER_POINTS = 4000
 
 #: One colour per design, one line style per design (the paper's Fig. 7: d_init dashed, d_opt solid).
 _STYLE = {
@@ -57,11 +67,51 @@ _STYLE = {
     "opt": {"color": "tab:red", "ls": "-", "label": "d_opt"},
 }
 
-#: The paper's optimum (paper.txt section 5.3, Fig. 6), drawn beside the computed one.
-_PAPER_D_OPT = tuple(PAPER["d_opt"])
 
 #: Seat observation points of the reference vehicle (REFERENCE_VEHICLE.md, "Observation points").
 _POINTS = ("P1 (front-left seat)", "P2 (rear-left seat)")
+
+
+#: Today's names, where summary.json has no ``case`` entry (the reference vehicle study).
+_DEFAULT_DESIGN = ({"name": "d3", "units": "N s/m", "description": "suspension damping"},
+                   {"name": "d5", "units": "N s/m", "description": "seat damping"})
+_DEFAULT_PERFORMANCE = ({"name": "G1", "units": "m/s^2", "description": "P1 (front-left seat)"},
+                        {"name": "G2", "units": "m/s^2", "description": "P2 (rear-left seat)"})
+
+
+def _entries(summary: Mapping[str, Any], key: str, default: tuple[dict[str, str], ...]) -> list[dict[str, str]]:
+    """summary["case"][key] as a list of {"name", "units", "description"}, else ``default``."""
+    case = summary.get("case")
+    items = case.get(key) if isinstance(case, Mapping) else None
+    if not isinstance(items, list) or not items or not all(isinstance(i, Mapping) and i.get("name") for i in items):
+        return [dict(d) for d in default]
+    return [{"name": str(i["name"]), "units": str(i.get("units") or "-"),
+             "description": str(i.get("description") or "")} for i in items]
+
+
+def design_variables(summary: Mapping[str, Any]) -> list[dict[str, str]]:
+    """The study's design variables (name, units, description), from ``summary["case"]``.
+
+    Falls back to the reference study's (d3, d5) for a summary without a ``case`` entry.
+    """
+    return _entries(summary, "design_variables", _DEFAULT_DESIGN)
+
+
+def performance_components(summary: Mapping[str, Any]) -> list[dict[str, str]]:
+    """The study's performance components g (name, units, description), from ``summary["case"]``.
+
+    Falls back to the reference study's (G1, G2) for a summary without a ``case`` entry.
+    """
+    return _entries(summary, "performance", _DEFAULT_PERFORMANCE)
+
+
+def paper_results(summary: Mapping[str, Any]) -> Mapping[str, Any] | None:
+    """The published results to compare with: ``summary["paper"]``; today's paper for a summary
+    without ``case`` (the reference study before cases); None for a user's own case."""
+    paper = summary.get("paper")
+    if isinstance(paper, Mapping):
+        return paper
+    return None if "case" in summary else PAPER
 
 
 class _Skip(InputError):
@@ -112,7 +162,7 @@ class _Results:
                     d = np.asarray(value, dtype=float).reshape(-1)
                 except (TypeError, ValueError):
                     continue
-                if d.size == 2 and np.all(np.isfinite(d)):
+                if d.size == len(design_variables(self.summary)) and np.all(np.isfinite(d)):
                     return d
         return None
 
@@ -177,9 +227,21 @@ def _positive(x: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
     return (x[keep], *(y[keep] for y in ys))
 
 
-def _fmt_d(d: np.ndarray | None) -> str:
+def _fmt_d(d: np.ndarray | None, units: str = "N s/m") -> str:
     """' = (2217, 318) N s/m', or '' where the design is not known."""
-    return "" if d is None else f" = ({d[0]:.0f}, {d[1]:.0f}) N s/m"
+    return "" if d is None else " = (" + ", ".join(f"{x:.0f}" for x in d) + f") {units}".rstrip()
+
+
+def _label(v: Mapping[str, str]) -> str:
+    """'suspension damping d3 [N s/m]': an axis label for a design variable or a component."""
+    desc = v.get("description", "")
+    return f"{desc + ' ' if desc and len(desc) < 30 else ''}{v['name']} [{_tex_units(v['units'])}]"
+
+
+def _rasterise_long(ax: Any) -> None:
+    for line in ax.get_lines():
+        if len(line.get_xdata()) > _RASTER_POINTS:
+            line.set_rasterized(True)
 
 
 def _same_length(name_x: str, x: np.ndarray, name_y: str, y: np.ndarray) -> None:
@@ -346,19 +408,34 @@ def _comfort_band() -> tuple[float, float]:
     return float(COMFORT_BAND[0]), float(COMFORT_BAND[1])
 
 
-def _map_axes(r: _Results) -> tuple[np.ndarray, np.ndarray, tuple[str, str]]:
-    dims = (r.dim("map_d3"), r.dim("map_d5"))
-    return r.var("map_d3", (dims[0],)), r.var("map_d5", (dims[1],)), dims
+def _map_axes(r: _Results, field: str = "map_D") -> tuple[np.ndarray, np.ndarray, tuple[str, str]]:
+    """The two design axes of a 2-D map: ``map_d3``/``map_d5`` (the reference study's names), else
+    the field's own dims, named after the first two design variables, with their coordinates."""
+    names = [v["name"] for v in design_variables(r.summary)]
+    if len(names) < 2:
+        raise _Skip(f"a cost map needs two design variables, the study has {len(names)}")
+    if r.has(f"map_{names[0]}") and r.has(f"map_{names[1]}"):
+        dims = (r.dim(f"map_{names[0]}"), r.dim(f"map_{names[1]}"))
+        return r.var(f"map_{names[0]}", (dims[0],)), r.var(f"map_{names[1]}", (dims[1],)), dims
+    if not r.has(field) or len(r.ds[field].dims) != 2:
+        raise _Skip(f"`{field}` must be a 2-D map over ({names[0]}, {names[1]})")
+    dims = (names[0], names[1]) if set(r.ds[field].dims) == set(names[:2]) else tuple(map(str, r.ds[field].dims))
+    if not all(d in r.ds.coords for d in dims):
+        raise _Skip(f"`{field}` has no coordinate values along {dims}")
+    return (np.asarray(r.ds[dims[0]].values, dtype=float), np.asarray(r.ds[dims[1]].values, dtype=float),
+            (dims[0], dims[1]))
 
 
 def _map_field(r: _Results, name: str, dims: tuple[str, str], d3: np.ndarray, d5: np.ndarray) -> np.ndarray:
     z = r.var(name, dims)
     if z.shape != (d3.size, d5.size):
-        raise _Skip(f"`{name}` must have shape (len(map_d3), len(map_d5)) = {(d3.size, d5.size)}, got {z.shape}")
+        raise _Skip(f"`{name}` must have shape (len({dims[0]}), len({dims[1]})) = {(d3.size, d5.size)}, "
+                    f"got {z.shape}")
     return z
 
 
-def _filled_map(fig: Figure, ax: Any, d3: np.ndarray, d5: np.ndarray, z: np.ndarray, label: str) -> None:
+def _filled_map(fig: Figure, ax: Any, d3: np.ndarray, d5: np.ndarray, z: np.ndarray, label: str,
+                r: _Results) -> None:
     zm = np.ma.masked_invalid(z.T)  # contourf wants [y, x]
     if zm.count() == 0:
         raise _Skip("the cost map holds no finite value")
@@ -371,39 +448,44 @@ def _filled_map(fig: Figure, ax: Any, d3: np.ndarray, d5: np.ndarray, z: np.ndar
     else:  # a flat map has no contour levels
         cs = ax.pcolormesh(d3, d5, zm, cmap="viridis", shading="nearest")
     fig.colorbar(cs, ax=ax, label=label)
-    ax.set_xlabel("suspension damping d3 [N s/m]")
-    ax.set_ylabel("seat damping d5 [N s/m]")
+    dv = design_variables(r.summary)
+    ax.set_xlabel(_label(dv[0]))
+    ax.set_ylabel(_label(dv[1]))
 
 
-def _mark_designs(ax: Any, r: _Results, *, paper: bool = True, legend: bool = True) -> None:
-    # (label, design, marker, face colour, label offset in points): the paper's optimum sits next
-    # to the computed one, so its label goes the other way
-    marks = [("d_init", r.design("d_init"), "o", "white", (6, 6)),
-             ("d_opt", r.design("d_opt"), "*", "tab:red", (6, 6))]
-    if paper:
-        marks.append(("paper d_opt", np.asarray(_PAPER_D_OPT), "X", "orange", (-8, -14)))
-    for label, d, marker, colour, offset in marks:
-        if d is None:
+def _mark_designs(ax: Any, r: _Results, *, paper: bool = True) -> None:
+    # Markers only, named in a legend outside the axes: the computed and the paper's optima sit
+    # a few grid cells apart, and labels drawn beside them covered the other one's marker.
+    # The paper's optimum is a hollow ring drawn under the others: where the two optima nearly
+    # coincide, the computed one's star still shows inside it.
+    marks = [("d_init", r.design("d_init"), {"marker": "o", "ms": 8, "mfc": "white", "mec": "k", "zorder": 5}),
+             ("d_opt", r.design("d_opt"), {"marker": "*", "ms": 11, "mfc": "tab:red", "mec": "k", "zorder": 6})]
+    published = paper_results(r.summary)
+    if paper and published is not None and published.get("d_opt") is not None:
+        marks.append(("paper d_opt", np.asarray(published["d_opt"], dtype=float),
+                      {"marker": "o", "ms": 16, "mfc": "none", "mec": "orange", "mew": 2.2, "zorder": 4}))
+    units = design_variables(r.summary)[0]["units"]
+    for label, d, style in marks:
+        if d is None or d.size < 2:
             continue
-        ax.plot(d[0], d[1], marker=marker, ms=10 if marker == "*" else 7, mfc=colour, mec="k", ls="none",
-                label=f"{label} ({d[0]:.0f}, {d[1]:.0f}) N s/m")
-        ax.annotate(label, (d[0], d[1]), xytext=offset, textcoords="offset points", fontsize=8,
-                    ha="left" if offset[0] > 0 else "right", color="k",
-                    bbox={"boxstyle": "round,pad=0.15", "fc": "white", "alpha": 0.75, "lw": 0})
-    if legend and ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper right", framealpha=0.85)
+        ax.plot(d[0], d[1], ls="none", label=f"{label}{_fmt_d(d, units)}", **style)
 
 
 def _fig6_cost_map(r: _Results) -> tuple[Figure, str]:
     d3, d5, dims = _map_axes(r)
     D = _map_field(r, "map_D", dims, d3, d5)
     fig, ax = _new_figure()
-    _filled_map(fig, ax, d3, d5, D, f"cost D [{r.units('map_D', 'm$^2$/s$^4$')}]")
+    _filled_map(fig, ax, d3, d5, D, f"cost D [{r.units('map_D', 'm$^2$/s$^4$')}]", r)
     _mark_designs(ax, r)
-    ax.set_title("Robust cost D(d) = E{||G_d - g*||²} over the admissible designs")
-    cap = (f"Monte Carlo estimate of the cost D(d) on a {d3.size} x {d5.size} grid of (d3, d5), with the "
-           "initial design, the computed optimum and the paper's optimum (665, 669) N s/m marked "
-           "(cf. the paper's Fig. 6).")
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:  # below the axes: a legend inside would hide part of the map or a marker
+        fig.legend(handles, labels, loc="outside lower center", ncols=len(handles))
+    ax.set_title("Robust cost D(d) = E{||g_d - g*||²} over the admissible designs")
+    published = paper_results(r.summary)
+    names = ", ".join(v["name"] for v in design_variables(r.summary)[:2])
+    marked = ("the initial design, the computed optimum and the paper's optimum marked (cf. the paper's Fig. 6)"
+              if published is not None else "the initial design and the computed optimum marked")
+    cap = f"Monte Carlo estimate of the cost D(d) on a {d3.size} x {d5.size} grid of ({names}), with {marked}."
     if r.has("map_D_stderr"):
         se = _map_field(r, "map_D_stderr", dims, d3, d5)
         rel = np.nanmax(np.abs(se) / np.abs(D), initial=0.0, where=np.isfinite(se / D) & (D != 0))
@@ -412,23 +494,24 @@ def _fig6_cost_map(r: _Results) -> tuple[Figure, str]:
 
 
 def _cost_decomposition(r: _Results) -> tuple[Figure, str]:
-    d3, d5, dims = _map_axes(r)
+    d3, d5, dims = _map_axes(r, "map_var")
     var = _map_field(r, "map_var", dims, d3, d5)
     bias2 = _map_field(r, "map_bias2", dims, d3, d5)
     fig, axes = _new_figure(ncols=2, sharey=True)
     unit = r.units("map_var", "m$^2$/s$^4$")
-    _filled_map(fig, axes[0], d3, d5, var, f"[{unit}]")
-    _filled_map(fig, axes[1], d3, d5, bias2, f"[{r.units('map_bias2', 'm$^2$/s$^4$')}]")
+    _filled_map(fig, axes[0], d3, d5, var, f"[{unit}]", r)
+    _filled_map(fig, axes[1], d3, d5, bias2, f"[{r.units('map_bias2', 'm$^2$/s$^4$')}]", r)
     axes[1].set_ylabel("")
     axes[0].set_title("variance part E{||G - E G||²}")
     axes[1].set_title("bias part ||g* - E G||²")
     for ax in axes:
-        _mark_designs(ax, r, paper=False, legend=False)
+        _mark_designs(ax, r, paper=False)
     handles, labels = axes[0].get_legend_handles_labels()
     if handles:  # one legend for both panels, below them
         fig.legend(handles, labels, loc="outside lower center", ncols=len(handles))
     cap = ("The two parts of the cost, D = variance + bias², Eq. (6), over the same grid as the cost map: "
-           "the summed variance of G1 and G2 (left) and the squared distance of their mean to the target (right).")
+           f"the summed variance of {', '.join(v['name'] for v in performance_components(r.summary))} (left) and "
+           "the squared distance of their mean to the target (right).")
     return fig, cap
 
 
@@ -446,15 +529,16 @@ def _finite_rows(a: np.ndarray) -> np.ndarray:
 
 
 def _samples(r: _Results, name: str) -> np.ndarray:
-    """Samples of G, shape (n_finite_samples, 2): the contract's [sample, g], failed rows left out."""
+    """Samples of G, shape (n_finite_samples, n_g): the contract's [sample, g], failed rows left out."""
     if not r.has(name):
         raise _Skip(f"variable `{name}` is not in study.nc")
     v = r.ds[name]
     if "g" in v.dims:
         v = v.transpose(..., "g")
     g = np.asarray(v.values, dtype=float)
-    if g.ndim != 2 or g.shape[1] != 2:
-        raise _Skip(f"`{name}` must have dims [sample, g=2], got dims {v.dims} and shape {g.shape}")
+    n_g = len(performance_components(r.summary))
+    if g.ndim != 2 or g.shape[1] != n_g:
+        raise _Skip(f"`{name}` must have dims [sample, g={n_g}], got dims {v.dims} and shape {g.shape}")
     return _finite_rows(g)
 
 
@@ -463,9 +547,11 @@ def _fig7_pdfs(r: _Results) -> tuple[Figure, str]:
     Gt = {key: _samples(r, f"G_{key}_time") for key in ("init", "opt") if r.has(f"G_{key}_time")}
     if any(g.shape[0] == 0 for g in G.values()):
         raise _Skip("`G_init` or `G_opt` holds no finite sample")
-    fig, axes = _new_figure(ncols=2)
-    unit = r.units("G_init", "m/s$^2$")
+    comps = performance_components(r.summary)
+    fig, axes = _new_figure(ncols=len(comps))
+    axes = np.atleast_1d(axes)
     for j, ax in enumerate(axes):
+        unit = _tex_units(comps[j]["units"])
         every = np.concatenate([g[:, j] for g in (*G.values(), *Gt.values())])
         span = float(np.ptp(every)) or max(abs(float(every[0])), 1.0) * 0.1
         grid = np.linspace(every.min() - 0.25 * span, every.max() + 0.25 * span, 400)
@@ -478,16 +564,19 @@ def _fig7_pdfs(r: _Results) -> tuple[Figure, str]:
                           color=st["color"], lw=0.8, alpha=0.8,
                           label=f"{st['label']}, time-domain samples (N = {Gt[key].shape[0]})")
         ax.set_ylim(bottom=0.0)
-        ax.set_xlabel(f"ride comfort index G{j + 1} [{unit}]")
-        ax.set_title(f"PDF of G{j + 1}, {_POINTS[j]}")
-    axes[0].set_ylabel(f"probability density [1/({unit})]")
+        ax.set_xlabel(f"{comps[j]['name']} [{unit}]")
+        desc = comps[j]["description"]
+        ax.set_title(f"PDF of {comps[j]['name']}" + (f", {desc}" if desc and len(desc) < 30 else ""))
+    axes[0].set_ylabel(f"probability density [1/({_tex_units(comps[0]['units'])})]")
     # one legend for both panels, below them, so that it hides no curve
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncols=2)
     rug = " Rug marks: the time-domain (nonlinear) samples." if Gt else ""
-    cap = ("Kernel density estimates (Gaussian kernel, Scott's bandwidth) of the ride comfort indices G1 "
-           "(left) and G2 (right) from the frequency-domain Monte Carlo samples, at "
+    names = ", ".join(c["name"] for c in comps)
+    cf = "(cf. the paper's Fig. 7.) " if paper_results(r.summary) is not None else ""
+    cap = (f"Kernel density estimates (Gaussian kernel, Scott's bandwidth) of the performance components {names} "
+           "(one panel each, left to right) from the frequency-domain Monte Carlo samples, at "
            f"d_init{_fmt_d(r.design('d_init'))} (dashed) and d_opt{_fmt_d(r.design('d_opt'))} (solid).{rug} "
-           f"(cf. the paper's Fig. 7.) Valid samples: N = {G['init'].shape[0]} at d_init, "
+           f"{cf}Valid samples: N = {G['init'].shape[0]} at d_init, "
            f"{G['opt'].shape[0]} at d_opt; failed samples (non-finite G) are left out.")
     return fig, cap
 
@@ -529,19 +618,28 @@ def _fig_robustness(r: _Results) -> tuple[Figure, str]:
     v = r.ds["rob_d_opt"]
     if dopt.ndim == 2 and ldim in v.dims:
         dopt = np.asarray(v.transpose(ldim, ...).values, dtype=float)
-    if dopt.shape != (lev.size, 2):
-        raise _Skip(f"`rob_d_opt` must have shape (len(rob_level), 2) = {(lev.size, 2)}, got {dopt.shape}")
+    dvars = design_variables(r.summary)
+    if dopt.ndim == 1 and len(dvars) == 1:
+        dopt = dopt[:, None]
+    if dopt.shape != (lev.size, len(dvars)):
+        raise _Skip(f"`rob_d_opt` must have shape (len(rob_level), {len(dvars)}) = {(lev.size, len(dvars))}, "
+                    f"got {dopt.shape}")
     D = r.var("rob_D_opt", (ldim,))
     _same_length("rob_level", lev, "rob_D_opt", D)
     fig, (a0, a1) = _new_figure(ncols=2)
     ref_level = _reference_level(r)
-    for k, (name, colour, marker) in enumerate((("d3 (suspension)", "tab:blue", "o"),
-                                                ("d5 (seat)", "tab:orange", "s"))):
-        a0.plot(lev, dopt[:, k], marker=marker, color=colour, label=name)
-        a0.plot(ref_level, _PAPER_D_OPT[k], marker="X", ms=8, mfc=colour, mec="k", ls="none",
-                label=f"paper {name.split()[0]} = {_PAPER_D_OPT[k]:.0f} (level {ref_level:g})")
+    published = paper_results(r.summary)
+    paper_d = None if published is None or published.get("d_opt") is None else list(published["d_opt"])
+    styles = (("tab:blue", "o"), ("tab:orange", "s"), ("tab:green", "^"), ("tab:purple", "D"))
+    for k, v in enumerate(dvars):
+        colour, marker = styles[k % len(styles)]
+        a0.plot(lev, dopt[:, k], marker=marker, color=colour, label=v["name"])
+        if paper_d is not None and len(paper_d) == len(dvars):
+            a0.plot(ref_level, paper_d[k], marker="X", ms=8, mfc=colour, mec="k", ls="none",
+                    label=f"paper {v['name']} = {paper_d[k]:.0f} (level {ref_level:g})")
     a0.set_xlabel("uncertainty level [-] (x nominal dispersion)")
-    a0.set_ylabel("optimal damping [N s/m]")
+    units = {v["units"] for v in dvars}
+    a0.set_ylabel(f"optimal design [{_tex_units(units.pop()) if len(units) == 1 else 'own units'}]")
     a0.set_title("Optimum d_opt vs uncertainty level")
     a0.legend(loc="best")
     errs = _err(r, "rob_D_opt", ldim, D)
@@ -593,10 +691,10 @@ _SPECS: tuple[_Spec, ...] = (
     _Spec("fig4_acc_psd", "Seat acceleration PSDs", "Fig. 4", ("acc_f", "acc_psd_init", "acc_psd_opt"),
           _fig4_acc_psd),
     _Spec("fig5_weighting", "Wk weighting", "Fig. 5", ("weight_f", "weight_wk"), _fig5_weighting),
-    _Spec("fig6_cost_map", "Cost map", "Fig. 6", ("map_d3", "map_d5", "map_D"), _fig6_cost_map),
-    _Spec("cost_decomposition", "Cost decomposition", None, ("map_d3", "map_d5", "map_var", "map_bias2"),
+    _Spec("fig6_cost_map", "Cost map", "Fig. 6", ("map_D",), _fig6_cost_map),
+    _Spec("cost_decomposition", "Cost decomposition", None, ("map_var", "map_bias2"),
           _cost_decomposition),
-    _Spec("fig7_pdfs", "PDFs of G1 and G2", "Fig. 7", ("G_init", "G_opt"), _fig7_pdfs),
+    _Spec("fig7_pdfs", "PDFs of the performance components", "Fig. 7", ("G_init", "G_opt"), _fig7_pdfs),
     _Spec("convergence_D", "Convergence of D", None, ("conv_n", "conv_D_init", "conv_D_opt"), _fig_convergence),
     _Spec("robustness", "Robustness to the uncertainty level", None,
           ("rob_level", "rob_d_opt", "rob_D_opt"), _fig_robustness),
@@ -700,6 +798,8 @@ def _check_formats(formats: Any) -> tuple[str, ...]:
 def _save(fig: Figure, fig_dir: Path, name: str, formats: Iterable[str]) -> list[Path]:
     # Lay the figure out once and freeze it: constrained layout would otherwise redo its
     # iterative solve in every savefig, about half the cost of a figure.
+    for ax in fig.axes:
+        _rasterise_long(ax)
     fig.draw_without_rendering()
     fig.set_layout_engine("none")
     paths = []
@@ -712,7 +812,7 @@ def _save(fig: Figure, fig_dir: Path, name: str, formats: Iterable[str]) -> list
     return paths
 
 
-def make_figures(out_dir: str | Path, *, formats: Iterable[str] = ("png", "pdf")) -> FigureFiles:
+def make_figures(out_dir: str | Path, *, formats: Iterable[str] = _DEFAULT_FORMATS) -> FigureFiles:
     """Draw every figure of a finished study into ``out_dir/figures/``.
 
     Parameters
@@ -720,8 +820,9 @@ def make_figures(out_dir: str | Path, *, formats: Iterable[str] = ("png", "pdf")
     out_dir : str or Path
         The study's results directory, holding ``summary.json`` and ``study.nc`` as the study
         runner writes them (the results-directory contract).
-    formats : iterable of str, default ("png", "pdf")
-        File formats to write, each of "png", "pdf", "svg". The report embeds the PNG files.
+    formats : iterable of str, default ("png", "pdf", "svg")
+        File formats to write, each of "png", "pdf", "svg". The report embeds the SVG files in
+        its page (the PNG where no SVG was drawn) and links the others.
 
     Returns
     -------

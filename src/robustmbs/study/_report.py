@@ -1,8 +1,12 @@
 """The study report: one self-contained HTML page from a results directory.
 
-The page embeds every figure as a base64 PNG data URI (it opens anywhere, offline, sent by
-mail) and links the PDF beside it; it needs no script and no external style sheet. Every
-piece of text taken from the results is escaped with :func:`html.escape`.
+The page opens with a short summary (the answer, the confidence in it, the comparison with
+the paper where there is one); the details follow, each folded in a ``<details>`` block. It
+embeds every figure as inline SVG (crisp at any zoom; a base64 PNG where no SVG was drawn)
+and links the other formats; its tables sort by a click on a column head (a few lines of
+inline script, no library). It opens anywhere, offline, sent by mail: no network, no external
+style sheet or script. Every piece of text taken from the results is escaped with
+:func:`html.escape`.
 
 Its numbers come from ``summary.json`` (the runner's estimates with their confidence
 intervals) and, for what the summary lacks, from ``study.nc``; the paper's values from the
@@ -21,7 +25,15 @@ from typing import Any
 
 import numpy as np
 
-from robustmbs.study._figures import FIGURE_NAMES, FIGURE_TITLES, load_results, make_figures
+from robustmbs.study._figures import (
+    FIGURE_NAMES,
+    FIGURE_TITLES,
+    design_variables,
+    load_results,
+    make_figures,
+    paper_results,
+    performance_components,
+)
 from robustmbs.study._paper import PAPER, PAPER_TITLE
 
 __all__ = ["PAPER_RESULTS", "write_report"]
@@ -47,19 +59,72 @@ table.kv td:first-child { color: #444; white-space: nowrap; }
 .warn { color: #9a3412; font-weight: 600; }
 .box { background: #f7f9fc; border: 1px solid #d7dee8; border-radius: 6px; padding: 0.6rem 1rem; }
 figure { margin: 1.2rem 0 2rem 0; }
-figure img { max-width: 100%; height: auto; border: 1px solid #e3e3e3; }
+figure img, figure svg { width: 100%; max-width: 960px; height: auto; border: 1px solid #e3e3e3; display: block; }
+details { margin: 0.8rem 0; border-top: 1px solid #ccc; padding-top: 0.3rem; }
+details > summary { cursor: pointer; font-size: 1.15rem; font-weight: 600; padding: 0.3rem 0; }
+details[open] > summary { margin-bottom: 0.4rem; }
+table.sortable th { cursor: pointer; user-select: none; }
+table.sortable th[aria-sort="ascending"]::after { content: " \\25B2"; font-size: 0.7em; }
+table.sortable th[aria-sort="descending"]::after { content: " \\25BC"; font-size: 0.7em; }
+.answer { font-size: 1.05rem; }
 figcaption { font-size: 0.88rem; color: #333; margin-top: 0.3rem; }
 .note { font-size: 0.85rem; color: #555; }
 code { background: #f2f2f2; padding: 0 0.2rem; border-radius: 3px; }
 """
 
-_STATS = (
-    ("mean G1", "mean_G", 0, "m/s²"),
-    ("mean G2", "mean_G", 1, "m/s²"),
-    ("variance G1", "var_G", 0, "m²/s⁴"),
-    ("variance G2", "var_G", 1, "m²/s⁴"),
-    ("D = E{‖G − g*‖²}", "D", None, "m²/s⁴"),
-)
+#: Sorts a table by the clicked column: numbers by value (the first number in the cell, so an
+#: interval sorts by its lower end), other cells as text; "n/a" last. No library, no network.
+_JS = r"""
+document.querySelectorAll("table.sortable").forEach(function (table) {
+  var heads = table.tHead ? table.tHead.rows[0].cells : [];
+  Array.prototype.forEach.call(heads, function (th, col) {
+    th.title = "sort by this column";
+    th.addEventListener("click", function () {
+      var body = table.tBodies[0], rows = Array.prototype.slice.call(body.rows);
+      var dir = th.getAttribute("aria-sort") === "ascending" ? -1 : 1;
+      Array.prototype.forEach.call(heads, function (h) { h.removeAttribute("aria-sort"); });
+      th.setAttribute("aria-sort", dir > 0 ? "ascending" : "descending");
+      function key(row) {
+        var t = row.cells[col] ? row.cells[col].textContent.trim() : "";
+        var m = t.replace(/\u2212/g, "-").match(/[-+]?\d*\.?\d+(?:e[-+]?\d+)?/i);
+        return m && /^[\[(±+\-\d.]/.test(t) ? parseFloat(m[0]) : (t === "n/a" ? null : t.toLowerCase());
+      }
+      rows.sort(function (a, b) {
+        var x = key(a), y = key(b);
+        if (x === null || y === null) { return x === y ? 0 : (x === null ? 1 : -1); }
+        if (typeof x === typeof y) { return (x < y ? -1 : x > y ? 1 : 0) * dir; }
+        return (typeof x === "number" ? -1 : 1) * dir;
+      });
+      rows.forEach(function (r) { body.appendChild(r); });
+    });
+  });
+});
+"""
+
+
+def _stats(s: Mapping[str, Any]) -> list[tuple[str, str, int | None, str]]:
+    """(label, summary key, component index, units) of every statistic of Table 1, from the case."""
+    comps = performance_components(s)
+    out: list[tuple[str, str, int | None, str]] = []
+    for i, c in enumerate(comps):
+        out.append((f"mean {c['name']}", "mean_G", i, _units(c["units"])))
+    for i, c in enumerate(comps):
+        out.append((f"variance {c['name']}", "var_G", i, _units(c["units"], squared=True)))
+    units = {c["units"] for c in comps}
+    out.append(("D = E{‖g − g*‖²}", "D", None, _units(units.pop(), squared=True) if len(units) == 1 else "-"))
+    return out
+
+
+_SUPERSCRIPTS = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
+
+
+def _units(u: str, *, squared: bool = False) -> str:
+    """'m/s^2' -> 'm/s²'; ``squared``: the units of a variance, 'm²/s⁴'."""
+    import re
+
+    if squared:
+        u = re.sub(r"([A-Za-z]+)(?:\^(-?\d+))?", lambda m: f"{m.group(1)}^{2 * int(m.group(2) or 1)}", u)
+    return re.sub(r"\^\(?(-?\d+)\)?", lambda m: m.group(1).translate(_SUPERSCRIPTS), u)
 
 
 class _Html(str):
@@ -115,9 +180,20 @@ def _pair(x: Any) -> tuple[float, float] | None:
     return None
 
 
-def _design(d: Any) -> str:
-    p = _pair(d)
-    return "n/a" if p is None else f"({p[0]:.0f}, {p[1]:.0f}) N s/m"
+def _vector(x: Any) -> list[float] | None:
+    if isinstance(x, (list, tuple)) and x:
+        v = [_float(e) for e in x]
+        if all(e is not None for e in v):
+            return v  # type: ignore[return-value]
+    return None
+
+
+def _design(d: Any, units: str = "N s/m") -> str:
+    """'(532, 586) N s/m' for any number of components; "n/a" where missing."""
+    v = _vector(d)
+    if v is None:
+        return "n/a"
+    return "(" + ", ".join(f"{x:.0f}" if abs(x) >= 100 else _num(x, 3, zeros=False) for x in v) + f") {units}"
 
 
 def _value(x: Any) -> str:
@@ -137,17 +213,17 @@ def _value(x: Any) -> str:
     return str(x)
 
 
-def _table(head: Sequence[Any], rows: Iterable[Sequence[Any]], *, cls: str = "") -> str:
-    out = [f'<table{f" class={chr(34)}{cls}{chr(34)}" if cls else ""}>', "<tr>"]
+def _table(head: Sequence[Any], rows: Iterable[Sequence[Any]], *, cls: str = "sortable") -> str:
+    out = [f'<table{f" class={chr(34)}{cls}{chr(34)}" if cls else ""}>', "<thead><tr>"]
     out += [f"<th>{_e(h)}</th>" for h in head]
-    out.append("</tr>")
+    out.append("</tr></thead><tbody>")
     for row in rows:
         out.append("<tr>")
         for cell in row:
             numeric = not isinstance(cell, _Html) and _looks_numeric(str(cell))
             out.append(f'<td class="num">{_e(cell)}</td>' if numeric else f"<td>{_e(cell)}</td>")
         out.append("</tr>")
-    out.append("</table>")
+    out.append("</tbody></table>")
     return "".join(out)
 
 
@@ -195,23 +271,25 @@ def _stat(block: Mapping[str, Any], key: str, i: int | None) -> tuple[float | No
 _SYNONYMS = {"init": ("init", "initial", "d_init"), "opt": ("opt", "optimal", "d_opt")}
 
 
-def _paper_stat(paper: Mapping[str, Any], design: str, key: str, i: int) -> float | None:
-    """The paper's value from summary["paper"] in the runner's layout, else :data:`PAPER_RESULTS`."""
+def _paper_stat(paper: Mapping[str, Any] | None, design: str, key: str, i: int) -> float | None:
+    """The paper's value from its results (summary["paper"] in the runner's layout)."""
+    if paper is None:
+        return None
     for name in _SYNONYMS[design]:
         block = paper.get(name)
         if isinstance(block, Mapping):
             v = block.get(key)
             if isinstance(v, list) and len(v) > i and _float(v[i]) is not None:
                 return _float(v[i])
-    return float(PAPER_RESULTS[design][key][i])
+    return None
 
 
-def _paper_D(paper: Mapping[str, Any], design: str, target: tuple[float, float] | None) -> float | None:
+def _paper_D(paper: Mapping[str, Any] | None, design: str, target: list[float] | None) -> float | None:
     """D implied by the paper's Table 1, sum(var) + ||mean - g*||², Eq. (6)."""
-    if target is None:
+    if target is None or paper is None:
         return None
-    m = [_paper_stat(paper, design, "mean_G", i) for i in range(2)]
-    v = [_paper_stat(paper, design, "var_G", i) for i in range(2)]
+    m = [_paper_stat(paper, design, "mean_G", i) for i in range(len(target))]
+    v = [_paper_stat(paper, design, "var_G", i) for i in range(len(target))]
     if any(x is None for x in (*m, *v)):
         return None
     return float(sum(v) + sum((mi - ti) ** 2 for mi, ti in zip(m, target, strict=True)))
@@ -232,10 +310,19 @@ def _rel(a: float | None, b: float | None) -> str:
 # --------------------------------------------------------------------------- sections
 
 
-def _section_key_results(s: Mapping[str, Any]) -> str:
+def _dunits(s: Mapping[str, Any]) -> str:
+    units = {v["units"] for v in design_variables(s)}
+    return units.pop() if len(units) == 1 else ""
+
+
+def _names(s: Mapping[str, Any]) -> str:
+    return ", ".join(v["name"] for v in design_variables(s))
+
+
+def _section_summary(s: Mapping[str, Any]) -> str:
+    """The answer, the confidence in it and the comparison with the paper, in a few lines."""
     init, opt = _block(s, "init"), _block(s, "opt")
-    paper = _block(s, "paper")
-    d_paper = paper.get("d_opt", PAPER_RESULTS["d_opt"])
+    paper = paper_results(s)
     D0, D0ci = _stat(init, "D", None)
     D1, D1ci = _stat(opt, "D", None)
     dist = s.get("distinguishable")
@@ -246,14 +333,29 @@ def _section_key_results(s: Mapping[str, Any]) -> str:
     lower = _lower(D0ci, D1ci)
     better = ("lower than at d_init beyond the Monte Carlo error" if lower else
               "not lower than at d_init beyond the Monte Carlo error" if lower is False else "")
+    units = _dunits(s)
+    answer = (f"<p class='answer'><b>Optimal design ({_e(_names(s))}) = {_e(_design(s.get('d_opt'), units))}</b>"
+              f", from d_init = {_e(_design(s.get('d_init'), units))}: the cost falls from "
+              f"D(d_init) = {_e(_num(D0))} {_e(_ci(D0ci))} to D(d_opt) = {_e(_num(D1))} {_e(_ci(D1ci))} "
+              f"({_e(_rel(D1, D0))}).</p>")
     items = [
-        f"Optimal design d_opt = {_design(s.get('d_opt'))}; the paper's is {_design(d_paper)}.",
-        f"Cost D(d_init) = {_num(D0)} {_ci(D0ci)} and D(d_opt) = {_num(D1)} {_ci(D1ci)} m²/s⁴ "
-        f"(95 % confidence intervals){': ' + better if better else ''}.",
+        f"Cost at the optimum {better} (95 % confidence intervals)." if better else
+        "The cost intervals are not reported.",
         f"The optimum is {verdict}.",
-        f"Speed V = {_num(s.get('V'), 4)} m/s; seed {_value(s.get('seed'))}.",
     ]
-    return "<div class='box'><ul>" + "".join(f"<li>{_e(i)}</li>" for i in items) + "</ul></div>"
+    if paper is not None:
+        items.append(f"The paper's optimum is {_design(paper.get('d_opt'), units)}; at its designs the paper's "
+                     "Table 1 values are compared with the computed intervals below.")
+        hits = [(_in(_stat(_block(s, d), k, i)[1], _paper_stat(paper, d, k, i)))
+                for d in ("init", "opt") for _, k, i, _ in _stats(s) if i is not None]
+        known = [h for h in hits if h is not None]
+        if known:
+            items.append(f"{sum(known)} of {len(known)} of the paper's Table 1 values lie in the computed 95 % "
+                         "intervals.")
+    if _float(s.get("V")) is not None:
+        items.append(f"Speed V = {_num(s.get('V'), 4)} m/s; seed {_value(s.get('seed'))}.")
+    return (f'<div class="box" id="summary">{answer}<ul>' + "".join(f"<li>{_e(i)}</li>" for i in items)
+            + "</ul></div>")
 
 
 _DISTINGUISHABLE = ("D(d_opt) differs from D at every neighbouring design by more than the paired (common "
@@ -275,8 +377,8 @@ def _section_settings(s: Mapping[str, Any]) -> str:
     rows = [
         ("speed V", f"{_num(s.get('V'), 5)} m/s"),
         ("seed", _value(s.get("seed"))),
-        ("initial design d_init", _design(s.get("d_init"))),
-        ("target g*", f"{_value(s.get('target'))} m/s²"),
+        (f"initial design d_init ({_names(s)})", _design(s.get("d_init"), _dunits(s))),
+        ("target g*", f"{_value(s.get('target'))} {_stats(s)[0][3]}"),
         ("Monte Carlo solver (Table 1, cost map, optimisation)", _value(init.get("solver", "n/a"))),
         ("verification solver", _value(itime.get("solver", "n/a"))),
         ("samples per design (Monte Carlo / verification)",
@@ -284,12 +386,13 @@ def _section_settings(s: Mapping[str, Any]) -> str:
     ]
     if "level" in s:
         rows.append(("uncertainty level", _value(s.get("level"))))
-    rows.append(("budget of every stage", _Html('<a href="#budget">Budget and optimiser</a>')))
+    rows.append(("budget of every stage", _Html('<a href="#budget">Budget and optimiser</a> (below)')))
     out = [_table(("setting", "value"), rows, cls="kv")]
-    out.append("<h3>How V was calibrated</h3>")
-    out.append("<p class='note'>The speed is the model's one calibrated value (REFERENCE_VEHICLE.md): chosen "
-               "so that G1 at d_init matches the paper's Table 1; everything else is a prediction.</p>")
-    out.append(_kv(s.get("V_calibration")))
+    if s.get("V_calibration") is not None:
+        out.append("<h3>How V was calibrated</h3>")
+        out.append("<p class='note'>The speed is the model's one calibrated value (REFERENCE_VEHICLE.md): chosen "
+                   "so that G1 at d_init matches the paper's Table 1; everything else is a prediction.</p>")
+        out.append(_kv(s.get("V_calibration")))
     return "".join(out)
 
 
@@ -307,47 +410,60 @@ def _section_budget(s: Mapping[str, Any]) -> str:
     return "".join(out)
 
 
-def _target(s: Mapping[str, Any]) -> tuple[float, float] | None:
-    return _pair(s.get("target", [0.0, 0.0]))
+def _target(s: Mapping[str, Any]) -> list[float] | None:
+    n_g = len(performance_components(s))
+    t = _vector(s.get("target", [0.0] * n_g))
+    return t if t is not None and len(t) == n_g else None
 
 
 def _section_table1(s: Mapping[str, Any]) -> str:
-    init, opt, paper = _block(s, "init"), _block(s, "opt"), _block(s, "paper")
+    init, opt, paper = _block(s, "init"), _block(s, "opt"), paper_results(s)
     target = _target(s)
     rows = []
-    for label, key, i, unit in _STATS:
+    for label, key, i, unit in _stats(s):
         row: list[Any] = [f"{label} [{unit}]"]
         for design, block in (("init", init), ("opt", opt)):
             v, ci = _stat(block, key, i)
-            pv = _paper_D(paper, design, target) if i is None else _paper_stat(paper, design, key, i)
-            row += [_num(v), _ci(ci), _num(pv, 2 if i is not None else 3),
-                    _flag(_in(ci, pv), "yes", "no")]
+            row += [_num(v), _ci(ci)]
+            if paper is not None:
+                pv = _paper_D(paper, design, target) if i is None else _paper_stat(paper, design, key, i)
+                row += [_num(pv, 2 if i is not None else 3), _flag(_in(ci, pv), "yes", "no")]
         rows.append(row)
-    head = ("quantity", "initial: computed", "95 % CI", "paper", "paper in CI?",
-            "optimal: computed", "95 % CI", "paper", "paper in CI?")
-    note = ("<p class='note'>Computed: frequency-domain Monte Carlo (the study's solver for Table 1). The paper's "
-            "D is not published: it is derived from its Table 1 as var G1 + var G2 + ‖mean G − g*‖², Eq. (6). "
-            "The paper's values carry two significant digits.</p>")
+    if paper is not None:
+        head = ("quantity", "initial: computed", "95 % CI", "paper", "paper in CI?",
+                "optimal: computed", "95 % CI", "paper", "paper in CI?")
+    else:
+        head = ("quantity", "initial: computed", "95 % CI", "optimal: computed", "95 % CI")
+    comps = " + ".join(f"var {c['name']}" for c in performance_components(s))
+    note = ("<p class='note'>Computed: frequency-domain Monte Carlo (the study's solver for Table 1)."
+            + (f" The paper's D is not published: it is derived from its Table 1 as {_e(comps)} + ‖mean g − g*‖², "
+               "Eq. (6). The paper's values carry two significant digits." if paper is not None else "")
+            + "</p>")
     return _table(head, rows) + note
 
 
 def _section_optimum(s: Mapping[str, Any]) -> str:
-    paper = _block(s, "paper")
-    d = _pair(s.get("d_opt"))
-    dp = _pair(paper.get("d_opt", PAPER_RESULTS["d_opt"]))
+    paper = paper_results(s)
+    d, di = _vector(s.get("d_opt")), _vector(s.get("d_init"))
+    dp = None if paper is None else _vector(paper.get("d_opt"))
     rows = []
-    for k, name in enumerate(("d3 (suspension damping)", "d5 (seat damping)")):
-        di = _pair(s.get("d_init"))
-        rows.append((f"{name} [N s/m]", "n/a" if di is None else f"{di[k]:.0f}",
-                     "n/a" if d is None else f"{d[k]:.0f}", "n/a" if dp is None else f"{dp[k]:.0f}",
-                     _rel(None if d is None else d[k], None if dp is None else dp[k])))
-    out = [_table(("component", "initial", "computed optimum", "paper optimum", "computed vs paper"), rows)]
+    for k, v in enumerate(design_variables(s)):
+        name = f"{v['name']} ({v['description']})" if v["description"] else v["name"]
+        row: list[Any] = [f"{name} [{v['units']}]", "n/a" if di is None or k >= len(di) else _value(di[k]),
+                          "n/a" if d is None or k >= len(d) else _value(d[k])]
+        if paper is not None:
+            pk = None if dp is None or k >= len(dp) else dp[k]
+            row += ["n/a" if pk is None else _value(pk), _rel(None if d is None or k >= len(d) else d[k], pk)]
+        rows.append(row)
+    head = ("component", "initial", "computed optimum") + (("paper optimum", "computed vs paper")
+                                                           if paper is not None else ())
+    out = [_table(head, rows)]
     D0, D0ci = _stat(_block(s, "init"), "D", None)
     D1, D1ci = _stat(_block(s, "opt"), "D", None)
     gap = _lower(D0ci, D1ci)
     rows = [("D(d_init)", _num(D0), _ci(D0ci)), ("D(d_opt)", _num(D1), _ci(D1ci)),
             ("reduction D(d_opt)/D(d_init) − 1", _rel(D1, D0), "")]
-    out.append(_table(("cost [m²/s⁴]", "estimate", "95 % CI"), rows))
+    out.append(_table((f"cost [{_stats(s)[-1][3]}]", "estimate", "95 % CI"), rows))
     dist = s.get("distinguishable")
     out.append(f"<p>D(d_opt) below D(d_init), the two intervals disjoint: {_flag(gap, 'yes', 'no')}.<br>"
                f"Optimum distinguishable, {_e(_DISTINGUISHABLE)} ({_e(_neighbours(s))}): "
@@ -359,7 +475,7 @@ def _section_time_vs_frequency(s: Mapping[str, Any]) -> str:
     rows = []
     for design, label in (("init", "d_init"), ("opt", "d_opt")):
         fb, tb = _block(s, design), _block(s, f"{design}_time")
-        for name, key, i, unit in _STATS:
+        for name, key, i, unit in _stats(s):
             fv, fci = _stat(fb, key, i)
             tv, tci = _stat(tb, key, i)
             overlap = None if fci is None or tci is None else (fci[0] <= tci[1] and tci[0] <= fci[1])
@@ -392,12 +508,13 @@ def _section_mc_errors(s: Mapping[str, Any]) -> str:
         n, failed = b.get("n_samples"), b.get("n_failed")
         row: list[Any] = [label, _value(n), _flag(None if failed is None else failed == 0, _value(failed),
                                                  _value(failed))]
-        for _, stat, i, _ in _STATS:
+        for _, stat, i, _ in _stats(s):
             v, ci = _stat(b, stat, i)
             hw = None if v in (None, 0.0) or ci is None else 0.5 * (ci[1] - ci[0]) / abs(v)
             row.append("n/a" if hw is None else f"± {_pct(hw)}")
         rows.append(row)
-    head = ("design, solver", "samples", "failed", "mean G1", "mean G2", "var G1", "var G2", "D")
+    head = ("design, solver", "samples", "failed", *(label.replace("variance", "var") if i is not None else "D"
+                                                     for label, _, i, _ in _stats(s)))
     return (_table(head, rows) + "<p class='note'>Half-width of each 95 % confidence interval relative to its "
             "estimate: the Monte Carlo error of the estimate (it shrinks as 1/√N). Failed samples are counted, "
             "not averaged in.</p>")
@@ -441,13 +558,14 @@ def _section_robustness(s: Mapping[str, Any], ds: Any) -> str:
         return "<p class='note'>The study did not run the robustness analysis.</p>"
     ref = rob.get("reference_level", 1.0)
     rows = []
+    dvars = design_variables(s)
     for level, d, D, Dci, R, Rci in table:
-        dd = _pair(d)
+        dd = _vector(d if isinstance(d, list) else [d])
         regret = None if _float(R) is None or _float(D) is None else _float(R) - _float(D)
-        rows.append((_value(level), "n/a" if dd is None else f"{dd[0]:.0f}", "n/a" if dd is None else f"{dd[1]:.0f}",
-                     _num(D), _ci(Dci), _num(R), _ci(Rci), _num(regret)))
-    head = ("level", "d3 opt [N s/m]", "d5 opt [N s/m]", "D(d_opt) [m²/s⁴]", "95 % CI",
-            f"D(level-{_value(ref)} optimum)", "95 % CI", "regret")
+        cells = ["n/a" if dd is None or k >= len(dd) else _value(dd[k]) for k in range(len(dvars))]
+        rows.append((_value(level), *cells, _num(D), _ci(Dci), _num(R), _ci(Rci), _num(regret)))
+    head = ("level", *(f"{v['name']} opt [{v['units']}]" for v in dvars), f"D(d_opt) [{_stats(s)[-1][3]}]",
+            "95 % CI", f"D(level-{_value(ref)} optimum)", "95 % CI", "regret")
     return (_table(head, rows) + f"<p class='note'>Each level scales every dispersion of the uncertain "
             f"parameters (level {_e(_value(ref))} is the paper's). Regret: the cost of keeping the reference "
             "optimum at that level, minus the cost of that level's own optimum.</p>")
@@ -481,20 +599,37 @@ def _section_figures(out: Path, index: Mapping[str, Any]) -> str:
         title, paper = FIGURE_TITLES[name]
         # the caption says which of the paper's figures it reproduces
         caption = entry.get("caption") or (f"{title} (cf. the paper's {paper})." if paper else f"{title}.")
-        png = out / "figures" / f"{name}.png"
+        png, svg = out / "figures" / f"{name}.png", out / "figures" / f"{name}.svg"
         links = " ".join(f'<a href="figures/{_e(f)}">{_e(Path(f).suffix[1:].upper())}</a>'
-                         for f in files if not f.endswith(".png") and (out / "figures" / f).is_file())
-        if png.is_file():
+                         for f in files if not f.endswith(".svg") and (out / "figures" / f).is_file())
+        inline = _inline_svg(svg, title) if svg.is_file() else None
+        if inline is not None:
+            img = inline
+        elif png.is_file():
             data = base64.b64encode(png.read_bytes()).decode("ascii")
             img = f'<img src="data:image/png;base64,{data}" alt="{_e(title)}" width="960">'
         else:
-            img = "<p class='note'>No PNG was drawn for this figure.</p>"
+            img = "<p class='note'>No image was drawn for this figure.</p>"
         parts.append(f'<figure id="{_e(name)}">{img}<figcaption><b>Figure {number}. {_e(title)}.</b> '
                      f'{_e(caption)} {("Files: " + links) if links else ""}</figcaption></figure>')
     if skipped:
         parts.append("<h3>Figures not drawn</h3>")
         parts.append(_table(("figure", "reason"), [(k, v) for k, v in skipped.items()]))
     return "".join(parts) if parts else "<p class='note'>No figure was drawn.</p>"
+
+
+def _inline_svg(path: Path, title: str) -> str | None:
+    """The ``<svg>`` element of a matplotlib SVG file, ready to sit in the page (None if it is not one).
+
+    The XML prolog and DOCTYPE go (they are not allowed inside HTML); a ``role`` and an
+    ``aria-label`` make it an image with a name, like an ``<img alt>``.
+    """
+    text = path.read_text(encoding="utf-8", errors="replace")
+    start = text.find("<svg")
+    end = text.rfind("</svg>")
+    if start < 0 or end < start:
+        return None
+    return text[start:start + 4] + f' role="img" aria-label="{_e(title)}"' + text[start + 4:end + 6]
 
 
 def _section_files(out: Path, s: Mapping[str, Any]) -> str:
@@ -580,25 +715,35 @@ def write_report(out_dir: str | Path) -> Path:
     index = _figure_index(out)
     name = summary.get("name")
     title = "robustmbs study report" + (f": {name}" if isinstance(name, str) and name else "")
+    paper = paper_results(summary)
+    sub = ("Robust design under uncertainty" + (f", compared with “{_e(PAPER_TITLE)}”" if paper is not None else "")
+           + ".")
+
+    def fold(title: str, content: str, *, anchor: str = "", open_: bool = False) -> str:
+        # <details> folds a section away without any script; the summary line is its title
+        ident = f' id="{anchor}"' if anchor else ""
+        return f"<details{ident}{' open' if open_ else ''}><summary>{_e(title)}</summary>{content}</details>"
+
+    table1 = ("Table 1: statistics of g at the initial and the optimal design, beside the paper's"
+              if paper is not None else "Table 1: statistics of g at the initial and the optimal design")
     body = [
         f"<h1>{_e(title)}</h1>",
-        f"<p class='sub'>Robust design of the reference vehicle's dampers for ride comfort, after "
-        f"“{_e(PAPER_TITLE)}”.</p>",
-        "<h2>Key results</h2>", _section_key_results(summary),
-        "<h2>Study settings</h2>", _section_settings(summary),
-        "<h2>Table 1: statistics of G at the initial and the optimal design</h2>", _section_table1(summary),
-        "<h2>Optimum and cost</h2>", _section_optimum(summary),
-        "<h2>Time domain against frequency domain</h2>", _section_time_vs_frequency(summary),
-        "<h2>Monte Carlo errors</h2>", _section_mc_errors(summary),
-        "<h2 id='budget'>Budget and optimiser</h2>", _section_budget(summary),
-        "<h2>Robustness to the level of uncertainty</h2>", _section_robustness(summary, ds),
-        "<h2>Timings</h2>", _section_timings(summary),
-        "<h2>Figures</h2>", _section_figures(out, index),
-        "<h2>Files and versions</h2>", _section_files(out, summary),
+        f"<p class='sub'>{sub}</p>",
+        "<h2>Summary</h2>", _section_summary(summary),
+        fold(table1, _section_table1(summary), anchor="table1", open_=True),
+        fold("Figures", _section_figures(out, index), anchor="figures", open_=True),
+        fold("Optimum and cost", _section_optimum(summary), anchor="optimum"),
+        fold("Time domain against frequency domain", _section_time_vs_frequency(summary), anchor="time"),
+        fold("Monte Carlo errors", _section_mc_errors(summary), anchor="errors"),
+        fold("Study settings", _section_settings(summary), anchor="settings"),
+        fold("Budget and optimiser", _section_budget(summary), anchor="budget"),
+        fold("Robustness to the level of uncertainty", _section_robustness(summary, ds), anchor="robustness"),
+        fold("Timings", _section_timings(summary), anchor="timings"),
+        fold("Files and versions", _section_files(out, summary), anchor="files"),
     ]
     page = ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
             f"<title>{_e(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
-            + "\n".join(body) + "\n</body>\n</html>\n")
+            + "\n".join(body) + f"\n<script>{_JS}</script>\n</body>\n</html>\n")
     path = out / "report.html"
     path.write_text(page, encoding="utf-8")
     return path
