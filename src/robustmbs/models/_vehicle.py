@@ -93,8 +93,11 @@ def reference_vehicle(
         Suspension damping, the same on the four wheels [N s/m] (design parameter).
     d5 : float
         Vertical damping of each of the sixteen seat cushion corners [N s/m] (design).
-    Other parameters
-        The numbers of REFERENCE_VEHICLE.md, each in SI units, with its name.
+
+    Notes
+    -----
+    The other keyword arguments are the numbers of REFERENCE_VEHICLE.md, each in SI units,
+    with its name.
 
     Returns
     -------

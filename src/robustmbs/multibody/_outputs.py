@@ -181,6 +181,8 @@ class Marker:
     orientation : array_like, shape (3, 3)
         Marker axes in body axes (columns), a rotation matrix; identity by default.
 
+    Notes
+    -----
     ``point`` and ``axis(k)`` give the marker's world point and axes at the reference
     configuration, the form joints and force elements take: ``mb.Revolute(a, b,
     point=m.point, axis=m.axis(2))``.
