@@ -36,9 +36,7 @@ _TINY_BUDGET: dict[str, Any] = {
     "map_samples": 2,
     "table_samples": 2,
     "time_samples": 2,
-    "time_duration": 0.25,
-    "time_dt": 1.0 / 512.0,
-    "time_transient": 0.0,
+    "time_dt": 1.0 / 256.0,
     "maxfev": 5,
     "block_size": 2,
 }
@@ -131,8 +129,14 @@ def _tiny(config: Any) -> tuple[dict[str, Any], float]:
     budget.update({k: v for k, v in _TINY_BUDGET.items() if k in budget})
     execution = data.get("execution", {})
     execution.update({"executor": "serial", "workers": None, "scheduler": None})
-    # a given speed, so that no job calibrates (both would compile the frequency kernels)
     road = data.get("road", {})
+    if "time_duration" in budget and isinstance(road, Mapping):
+        # the shortest record the road's checks accept: the fade-in inside the transient, and
+        # a few seconds beyond it (longer than any wheelbase delay at a road speed)
+        fade = road.get("fade_in")
+        transient = (float(fade) if isinstance(fade, (int, float)) else 1.0) + 0.5
+        budget.update({"time_transient": transient, "time_duration": transient + 2.5})
+    # a given speed, so that no job calibrates (both would compile the frequency kernels)
     speed = road.get("speed") if isinstance(road, Mapping) else None
     return data, float(speed) if isinstance(speed, (int, float)) and speed > 0 else 6.0
 

@@ -1,0 +1,56 @@
+"""The command line's compile-ahead (robustmbs._warmup): its jobs run on the user's study with a
+tiny budget, and nothing is started where the kernels are cached."""
+
+from __future__ import annotations
+
+import pytest
+
+from robustmbs import _warmup
+from robustmbs.study import default_config
+
+
+def test_tiny_copy_validates_and_keeps_the_model():
+    from robustmbs.study._config import validate_config
+
+    cfg = default_config()
+    data, speed = _warmup._tiny(cfg)
+    tiny = validate_config(data, source="test")
+    assert tiny.execution.executor == "serial" and tiny.budget.map_grid == 2 and tiny.budget.time_samples == 2
+    assert tiny.budget.time_transient > cfg.road.fade_in and tiny.budget.time_duration > tiny.budget.time_transient
+    assert tiny.model == cfg.model and tiny.uncertainty == cfg.uncertainty and speed > 0
+
+
+@pytest.mark.parametrize("job", ["time path", "frequency path"])
+def test_each_job_runs_in_process(job):
+    # the same calls a spawned job makes; with a warm cache this is seconds
+    data, speed = _warmup._tiny(default_config())
+    assert _warmup._job(job, data, speed) > 0.0
+
+
+def test_nothing_starts_when_every_kernel_is_cached(monkeypatch):
+    monkeypatch.setattr(_warmup, "kernels_cached", lambda job: True)
+
+    calls: list[str] = []
+
+    class Recorder:
+        def stage(self, name):
+            calls.append(name)
+
+        def start(self, total):
+            calls.append("start")
+
+        def advance(self, n=1):
+            pass
+
+        def finish(self):
+            pass
+
+    w = _warmup.warm_up(default_config(), progress=Recorder())
+    assert not w.compiled and w.seconds == 0.0 and set(w.skipped) == {"time path", "frequency path"}
+    assert calls == []  # no "compiling" line on a warm cache
+
+
+def test_cache_check_reads_numba_index():
+    # after the in-process jobs above (or any earlier run) the kernels have a cache index
+    assert isinstance(_warmup.kernels_cached("frequency path"), bool)
+    assert _warmup.kernels_cached("no such job") is False  # anything unexpected: not cached
