@@ -26,21 +26,29 @@ def test_example_runs_quickly(script, expected, monkeypatch, capsys):
     assert "nan" not in out.lower()
 
 
-CASES = ["reference_case.toml", "quarter_car_case.toml", "vehicle_three_dampers.toml", "machine_mount.toml"]
+CASES = ["reference_study.toml", "quarter_car_case.toml", "vehicle_three_dampers.toml", "machine_mount.toml"]
 
 
 @pytest.mark.parametrize("name", CASES)
 def test_example_case_files_build_and_run_a_tiny_study(name, tmp_path):
     """Every example case file validates, builds against its model (the machine's factory from
-    its own module next to the file) and runs the whole study at a tiny budget."""
-    from robustmbs.study import build_case, load_case_config, run_case
+    its own module next to the file) and runs the whole study at a tiny budget; the embedded
+    reference study is the copy in examples/."""
+    from robustmbs.study import build_case, load_config, run_study
 
     tiny = dict(map_grid=2, map_samples=4, table_samples=4, time_samples=2, time_duration=4.0, time_transient=1.0,
                 robustness_levels=(0.0, 1.0), robustness_grid=2, robustness_samples=3, maxfev=8, robustness_maxfev=6)
-    cfg = load_case_config(EXAMPLES / name, execution={"executor": "serial"}).with_budget(**tiny)
+    cfg = load_config(EXAMPLES / name, execution={"executor": "serial"}).with_budget(**tiny)
     case = build_case(cfg, EXAMPLES)
-    res = run_case(case, out=tmp_path / "out", report=False)
+    res = run_study(case, out=tmp_path / "out", report=False)
     s = res.summary
     assert s["design_names"] == list(case.design_names)
     assert s["init"]["n_failed"] == 0 and s["init_time"]["n_failed"] == 0
     assert np.all(np.isfinite(s["init"]["mean_G"])) and np.all(np.isfinite(s["opt_time"]["mean_G"]))
+
+
+def test_the_examples_reference_study_is_the_embedded_one():
+    from importlib import resources
+
+    embedded = resources.files("robustmbs.study").joinpath("reference_study.toml").read_text("utf-8")
+    assert (EXAMPLES / "reference_study.toml").read_text("utf-8") == embedded

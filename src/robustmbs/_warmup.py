@@ -107,14 +107,13 @@ def kernels_cached(job: str) -> bool:
     return True
 
 
-def _job(name: str, data: Mapping[str, Any], speed: float) -> float:
+def _job(name: str, data: Mapping[str, Any], speed: float | None, base_dir: str | None = None) -> float:
     """Run one warm-up job in this (spawned) process; returns its wall time [s]."""
     import robustmbs._threads  # noqa: F401  (one BLAS thread, as in the command line)
-    from robustmbs.study import optimize_design, propagate
-    from robustmbs.study._config import validate_config
+    from robustmbs.study import build_case, optimize_design, propagate, validate_config
 
     t0 = time.perf_counter()
-    cfg = validate_config(dict(data), source="warm-up (tiny budget)")
+    cfg = build_case(validate_config(dict(data), source="warm-up (tiny budget)"), base_dir)
     if name == "time path":
         propagate(cfg, n_samples=2, solver="nonlinear", speed=speed)
     else:
@@ -123,8 +122,8 @@ def _job(name: str, data: Mapping[str, Any], speed: float) -> float:
     return time.perf_counter() - t0
 
 
-def _tiny(config: Any) -> tuple[dict[str, Any], float]:
-    data = config.model_dump()
+def _tiny(config: Any) -> tuple[dict[str, Any], float | None]:
+    data = getattr(config, "config", config).model_dump()  # a built case or its config
     budget = data.get("budget", {})
     budget.update({k: v for k, v in _TINY_BUDGET.items() if k in budget})
     execution = data.get("execution", {})
@@ -146,8 +145,8 @@ def warm_up(config: Any, *, progress: Any = None) -> WarmUp:
 
     Parameters
     ----------
-    config : StudyConfig
-        The validated study configuration (its model and solvers; its budget is replaced by a
+    config : Case or StudyConfig
+        The built case or its validated configuration (its model and solvers; its budget is replaced by a
         tiny one and its executor by "serial" in the jobs).
     progress : object, optional
         The command line's progress object: ``stage("compiling")``, ``start(n_jobs)`` and
@@ -175,7 +174,8 @@ def warm_up(config: Any, *, progress: Any = None) -> WarmUp:
     failed: dict[str, str] = {}
     # spawn, not fork: the parent may hold threads (numba, BLAS) that fork would copy mid-state
     with ProcessPoolExecutor(max_workers=len(needed), mp_context=mp.get_context("spawn")) as ex:
-        futures = {ex.submit(_job, j, data, speed): j for j in needed}
+        base = getattr(config, "base_dir", None)
+        futures = {ex.submit(_job, j, data, speed, None if base is None else str(base)): j for j in needed}
         for fut in as_completed(futures):
             name = futures[fut]
             try:

@@ -23,7 +23,7 @@ __all__ = ["app", "main"]
 
 app = typer.Typer(
     name="robustmbs",
-    help="Robust design of multibody systems under uncertainty (Monte Carlo ride comfort).",
+    help="Robust design of multibody systems under uncertainty.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -34,14 +34,15 @@ app = typer.Typer(
 _err = Console(stderr=True)
 _out = Console()
 
-StudyFile = Annotated[Path | None, typer.Argument(help="Study file (TOML); default: the embedded reference study.")]
+StudyFile = Annotated[Path | None, typer.Argument(help="Case file (TOML); default: the embedded reference study.")]
 OutDir = Annotated[Path, typer.Option("--out", "-o", help="Results directory.")]
 Seed = Annotated[int | None, typer.Option(help="Seed of the study (overrides the file).")]
 Workers = Annotated[int | None, typer.Option(help="Worker processes (process or dask executor).")]
 ExecutorOpt = Annotated[str | None, typer.Option("--executor", help="serial | process | dask.")]
 Scheduler = Annotated[str | None, typer.Option(help="Address of a dask scheduler (with --executor dask).")]
 DesignOpt = Annotated[
-    tuple[float, float] | None, typer.Option("--design", "-d", help="Design d3 d5 [N s/m]; default d_init.")
+    str | None, typer.Option("--design", "-d", help="Design: the design variables' values in their order, "
+                             "comma- or space-separated (e.g. '665,669'); default d_init.")
 ]
 Speed = Annotated[float | None, typer.Option(help="Speed [m/s]; default: the study's (calibrated or given).")]
 
@@ -59,7 +60,7 @@ def _main(
     version: Annotated[bool, typer.Option("--version", callback=_print_version, is_eager=True,
                                           help="Print the installed version and exit.")] = False,
 ) -> None:
-    """Robust design of multibody systems under uncertainty (Monte Carlo ride comfort)."""
+    """Robust design of multibody systems under uncertainty."""
 
 
 class _RichProgress:
@@ -99,53 +100,10 @@ def _fail(err: Exception) -> None:
 def _config(study: Path | None, *, seed: int | None = None, samples: int | None = None,
             executor: str | None = None, workers: int | None = None, scheduler: str | None = None,
             full: bool = False) -> Any:
-    from robustmbs.study import FULL_BUDGET, load_config
+    """The case file (none: the embedded reference study) with the command line's overrides."""
+    from robustmbs.study import FULL_BUDGET, load_config, validate_config
 
-    cfg = load_config(study)
-    data = cfg.model_dump()
-    if full:
-        data["budget"].update(FULL_BUDGET)
-    if seed is not None:
-        data["seed"] = seed
-    if samples is not None:
-        for key in ("map_samples", "table_samples"):
-            data["budget"][key] = samples
-    if executor is not None:
-        data["execution"]["executor"] = executor
-        if executor != "dask":
-            data["execution"]["scheduler"] = None
-        if executor == "serial":
-            data["execution"]["workers"] = None
-    if workers is not None:
-        data["execution"]["workers"] = workers
-    if scheduler is not None:
-        data["execution"]["scheduler"] = scheduler
-    from robustmbs.study._config import validate_config
-
-    return validate_config(data, source=str(study) if study else "reference study (with options)")
-
-
-def _is_case(study: Path | None) -> bool:
-    """Whether ``study`` is a case file (design variables, performance components) rather
-    than a reference-study file; a file that cannot be read is left to the loaders' errors."""
-    if study is None:
-        return False
-    import tomllib
-
-    from robustmbs.study import is_case_document
-
-    try:
-        return is_case_document(tomllib.loads(Path(study).read_bytes().decode("utf-8")))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
-        return False
-
-
-def _case(study: Path, *, seed: int | None = None, samples: int | None = None, executor: str | None = None,
-          workers: int | None = None, scheduler: str | None = None, full: bool = False) -> Any:
-    """The case file with the command line's overrides (validated)."""
-    from robustmbs.study import FULL_BUDGET, load_case_config, validate_case_config
-
-    data = load_case_config(study).model_dump()
+    data = load_config(study).model_dump()
     if full:
         data["budget"].update(FULL_BUDGET)
     if seed is not None:
@@ -164,31 +122,14 @@ def _case(study: Path, *, seed: int | None = None, samples: int | None = None, e
         ex["workers"] = workers
     if scheduler is not None:
         ex["scheduler"] = scheduler
-    return validate_case_config(data, source=f"{study} (with options)")
+    return validate_config(data, source=f"{study if study else 'reference study'} (with options)")
 
 
-def _study_case(study_file: Path, out: Path, resume: bool, report: bool, **options: Any) -> None:
-    """``robustmbs study CASE.toml``: the study of a user's case."""
-    from robustmbs.study import run_case
-    from robustmbs.study._case_run import table_rows
+def _case(cfg: Any, study: Path | None) -> Any:
+    """The built case; a factory module next to the case file is importable."""
+    from robustmbs.study import build_case
 
-    try:
-        cfg = _case(study_file, **options)
-        with _progress() as p:
-            res = run_case(cfg, out=out, resume=resume, progress=_RichProgress(p), report=report,
-                           base_dir=Path(study_file).resolve().parent)
-    except InputError as err:
-        _fail(err)
-        return
-    s = res.summary
-    d_opt = ", ".join(f"{n} = {v:.4g}" for n, v in zip(s["design_names"], s["d_opt"], strict=True))
-    t = Table(title=f"{s['name']}: d_opt ({d_opt})")
-    for col in ("", "initial", "optimal", "initial (time)", "optimal (time)"):
-        t.add_column(col)
-    for row in table_rows(s):
-        t.add_row(*row)
-    _out.print(t)
-    _out.print(f"results in {out} ({s['timings_s']['total']:.0f} s)")
+    return build_case(cfg, None if study is None else Path(study).resolve().parent)
 
 
 def _compile_ahead(cfg: Any, progress: _RichProgress) -> None:
@@ -210,6 +151,21 @@ def _g(x: Any) -> str:
     return f"{float(x):.4g}"
 
 
+def _design(text: str | None) -> list[float] | None:
+    """``--design '665,669'`` (or '665 669') as floats; the case checks their number and box."""
+    if text is None:
+        return None
+    parts = [p for p in text.replace(",", " ").split() if p]
+    try:
+        return [float(p) for p in parts]
+    except ValueError:
+        raise InputError(f"`--design` must be numbers separated by commas or spaces, got {text!r}") from None
+
+
+def _d(names: Any, d: Any) -> str:
+    return ", ".join(f"{n} = {float(v):.4g}" for n, v in zip(names, d, strict=True))
+
+
 @app.command()
 def study(
     study_file: StudyFile = None,
@@ -221,40 +177,43 @@ def study(
     scheduler: Scheduler = None,
     resume: Annotated[bool, typer.Option("--resume", help="Reuse the samples stored in OUT/samples.")] = False,
     full: Annotated[bool, typer.Option("--full", help="The paper-scale budget: 21 x 21 x 500 map, 2000 samples "
-                                       "at Table 1 (about 70 s on 2 cores).")] = False,
+                                       "at Table 1 (about 70 s on 2 cores for the reference study).")] = False,
     report: Annotated[bool, typer.Option(help="Draw the figures and write report.html.")] = True,
     compile_ahead: Annotated[bool, typer.Option(help="On a first run (numba cache empty), compile the kernels "
                                                 "first, the time and the frequency path in parallel processes.")]
     = True,
 ) -> None:
-    """Run the whole robust-design study and write OUT (summary.json, study.nc, table1, figures, report)."""
+    """Run the whole robust-design study of a case and write OUT (summary.json, study.nc, table1, figures,
+    report)."""
     from robustmbs.study import run_study
+    from robustmbs.study._run import table_rows
 
-    if _is_case(study_file):
-        _study_case(study_file, out, resume, report, seed=seed, samples=samples, executor=executor,
-                    workers=workers, scheduler=scheduler, full=full)
-        return
     try:
         cfg = _config(study_file, seed=seed, samples=samples, executor=executor, workers=workers,
                       scheduler=scheduler, full=full)
+        case = _case(cfg, study_file)
         with _progress() as p:
             progress = _RichProgress(p)
             if compile_ahead:
-                _compile_ahead(cfg, progress)
-            res = run_study(cfg, out=out, resume=resume, progress=progress, report=report)
+                _compile_ahead(case, progress)
+            res = run_study(case, out=out, resume=resume, progress=progress, report=report)
     except InputError as err:
         _fail(err)
         return
     s = res.summary
-    t = Table(title=f"Table 1 (V = {s['V']:.3f} m/s, d_opt = ({s['d_opt'][0]:.0f}, {s['d_opt'][1]:.0f}) N s/m)")
-    for col in ("", "initial", "optimal", "initial (time)", "optimal (time)", "paper init", "paper opt"):
+    speed = "" if s["V"] is None else f"V = {s['V']:.3f} m/s, "
+    t = Table(title=f"{s['name']}: {speed}d_opt ({_d(s['design_names'], s['d_opt'])})")
+    paper = s.get("paper")
+    cols = ["", "initial", "optimal", "initial (time)", "optimal (time)"]
+    for col in cols + (["paper init", "paper opt"] if paper else []):
         t.add_column(col)
-    p_ = s["paper"]
-    for label, key, i in (("mean G1", "mean_G", 0), ("mean G2", "mean_G", 1), ("var G1", "var_G", 0),
-                          ("var G2", "var_G", 1)):
-        t.add_row(label, *(_g(s[c][key][i]) for c in ("init", "opt", "init_time", "opt_time")),
-                  _g(p_["init"][key][i]), _g(p_["opt"][key][i]))
-    t.add_row("D", *(_g(s[c]["D"]) for c in ("init", "opt", "init_time", "opt_time")), "", "")
+    n_g = len(s["performance_names"])
+    for k, row in enumerate(table_rows(s)):
+        extra = []
+        if paper:
+            key, i = ("mean_G", k) if k < n_g else ("var_G", k - n_g) if k < 2 * n_g else (None, None)
+            extra = ["", ""] if key is None else [_g(paper["init"][key][i]), _g(paper["opt"][key][i])]
+        t.add_row(*row, *extra)
     _out.print(t)
     _out.print(f"results in {out} ({s['timings_s']['total']:.0f} s)")
 
@@ -266,26 +225,28 @@ def simulate(
     speed: Speed = None,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Write simulate.nc here.")] = None,
 ) -> None:
-    """One deterministic run of the nominal vehicle: time histories and PSDs at P1/P2, G1, G2."""
+    """One deterministic run of the nominal model: each component's signal, its PSD and G."""
     from robustmbs.study import simulate_design
 
     try:
-        cfg = _config(study_file)
-        run = simulate_design(cfg, design, speed=speed)
+        case = _case(_config(study_file), study_file)
+        run = simulate_design(case, _design(design), speed=speed)
     except InputError as err:
         _fail(err)
         return
-    _out.print(f"d = ({run.d[0]:.0f}, {run.d[1]:.0f}) N s/m, V = {run.speed:.3f} m/s, status {run.status}")
-    _out.print(f"time path:      G1 = {_g(run.G[0])}  G2 = {_g(run.G[1])} m/s^2")
-    _out.print(f"frequency path: G1 = {_g(run.G_frequency[0])}  G2 = {_g(run.G_frequency[1])} m/s^2")
+    speed_txt = "" if run.speed is None else f", V = {run.speed:.3f} m/s"
+    _out.print(f"d: {_d(case.design_names, run.d)}{speed_txt}, status {run.status} {run.message}".rstrip())
+    for k, o in enumerate(case.outputs):
+        _out.print(f"{o.name}: time path {_g(run.G[k])}, frequency path {_g(run.G_frequency[k])} {o.units}")
     if out is not None:
         import xarray as xr
 
         out.mkdir(parents=True, exist_ok=True)
         xr.Dataset(
-            {"acc": (("point", "t"), run.acc, {"units": "m/s^2"}), "road": (("wheel", "t"), run.road, {"units": "m"}),
-             "psd": (("point", "f"), run.psd, {"units": "(m/s^2)^2/Hz"}), "G": (("point",), run.G, {"units": "m/s^2"})},
-            coords={"t": run.t, "f": run.f, "point": ["P1", "P2"], "wheel": ["FL", "FR", "RL", "RR"]},
+            {"y": (("g", "t"), run.y), "inputs": (("driver", "t"), run.inputs, {"units": "m"}),
+             "psd": (("g", "f"), run.psd), "G": (("g",), run.G)},
+            coords={"t": run.t, "f": run.f, "g": list(case.performance_names),
+                    "driver": list(case.excitation.drivers), "units": ("g", [o.units for o in case.outputs])},
         ).to_netcdf(out / "simulate.nc", engine="h5netcdf")
         _out.print(f"written {out / 'simulate.nc'}")
 
@@ -305,17 +266,20 @@ def propagate(
     from robustmbs.study import propagate as _propagate
 
     try:
-        cfg = _config(study_file, seed=seed, executor=executor, workers=workers)
-        res = _propagate(cfg, design, n_samples=samples, solver=solver, speed=speed)  # type: ignore[arg-type]
+        case = _case(_config(study_file, seed=seed, executor=executor, workers=workers), study_file)
+        res = _propagate(case, _design(design), n_samples=samples, solver=solver, speed=speed)  # type: ignore[arg-type]
     except InputError as err:
         _fail(err)
         return
     c = res.cost
-    _out.print(f"d = ({res.d[0]:.0f}, {res.d[1]:.0f}) N s/m, V = {res.speed:.3f} m/s, {res.solver} path, "
-               f"{c.n} samples ({c.n_failed} failed)")
-    for i in range(2):
-        _out.print(f"G{i + 1}: mean {_g(c.mean_G.value[i])} [{_g(c.mean_G.ci_low[i])}, {_g(c.mean_G.ci_high[i])}], "
-                   f"variance {_g(c.var_G.value[i])} [{_g(c.var_G.ci_low[i])}, {_g(c.var_G.ci_high[i])}]")
+    speed_txt = "" if res.speed is None else f", V = {res.speed:.3f} m/s"
+    _out.print(f"d: {_d(case.design_names, res.d)}{speed_txt}, {res.solver} path, {c.n} samples "
+               f"({c.n_failed} failed)")
+    for i, o in enumerate(case.outputs):
+        s = case.scale[i]
+        _out.print(f"{o.name} [{o.units}]: mean {_g(c.mean_G.value[i] / s)} [{_g(c.mean_G.ci_low[i] / s)}, "
+                   f"{_g(c.mean_G.ci_high[i] / s)}], variance {_g(c.var_G.value[i] / s**2)} "
+                   f"[{_g(c.var_G.ci_low[i] / s**2)}, {_g(c.var_G.ci_high[i] / s**2)}]")
     _out.print(f"D = {_g(c.value)} [{_g(c.ci_low)}, {_g(c.ci_high)}] = variance {_g(c.variance_part)} "
                f"+ bias^2 {_g(c.bias2)}")
 
@@ -331,15 +295,16 @@ def optimize(
     from robustmbs.study import optimize_design
 
     try:
-        cfg = _config(study_file, seed=seed, samples=samples, executor="serial")
-        res = optimize_design(cfg, speed=speed)
+        case = _case(_config(study_file, seed=seed, samples=samples, executor="serial"), study_file)
+        res = optimize_design(case, speed=speed)
     except InputError as err:
         _fail(err)
         return
     r = res.design
-    _out.print(f"V = {res.speed:.3f} m/s; d_opt = ({r.d_opt[0]:.1f}, {r.d_opt[1]:.1f}) N s/m, "
-               f"D = {_g(r.cost.value)} [{_g(r.cost.ci_low)}, {_g(r.cost.ci_high)}]; "
-               f"distinguishable from its neighbours: {r.distinguishable}")
+    speed_txt = "" if res.speed is None else f"V = {res.speed:.3f} m/s; "
+    _out.print(f"{speed_txt}d_opt: {_d(case.design_names, r.d_opt)}, D = {_g(r.cost.value)} "
+               f"[{_g(r.cost.ci_low)}, {_g(r.cost.ci_high)}]; distinguishable from its neighbours: "
+               f"{r.distinguishable}")
 
 
 @app.command()
@@ -352,16 +317,16 @@ def robustness(
     from robustmbs.study import robustness_study
 
     try:
-        cfg = _config(study_file, seed=seed)
-        r = robustness_study(cfg, speed=speed)
+        case = _case(_config(study_file, seed=seed), study_file)
+        r = robustness_study(case, speed=speed)
     except InputError as err:
         _fail(err)
         return
     t = Table(title="robustness to the uncertainty level")
-    for col in ("level", "d3 opt", "d5 opt", "D(d_opt)", "D(d_ref)"):
+    for col in ("level", *(f"{n} opt" for n in case.design_names), "D(d_opt)", "D(d_ref)"):
         t.add_column(col)
     for k, lv in enumerate(r.levels):
-        t.add_row(f"{lv:g}", f"{r.d_opt[k, 0]:.0f}", f"{r.d_opt[k, 1]:.0f}", _g(r.D_opt[k]), _g(r.D_ref[k]))
+        t.add_row(f"{lv:g}", *(f"{x:.4g}" for x in r.d_opt[k]), _g(r.D_opt[k]), _g(r.D_ref[k]))
     _out.print(t)
 
 

@@ -214,12 +214,14 @@ def test_unstable_model_is_flagged(route):
 def vehicle_bank():
     """Four varied samples of the study's vehicle, linearised once at d_init, with the
     damping slopes of d3 and d5 (the study's affine model)."""
-    from robustmbs.study import default_config
-    from robustmbs.study._problem import affine_linear_model, sample_parameters
+    from robustmbs.study import case_of, default_config, sample_parameters
+    from robustmbs.study._case_frequency import linear_arrays
 
-    cfg = default_config()
-    arrays, _ = affine_linear_model(cfg, sample_parameters(cfg, np.arange(4), 1.0), cfg.design.d_init)
-    return np.asarray(cfg.design.d_init), arrays
+    case = case_of(default_config())
+    assert case.design_names == ("d3", "d5")  # slopes C_0, Dv_0 (d3) and C_1, Dv_1 (d5)
+    params, mult = sample_parameters(case, np.arange(4), 1.0)
+    arrays = linear_arrays(case, params, mult, case.d_init, slopes=True)
+    return np.asarray(case.d_init, float), arrays
 
 
 def vehicle_at(d0, arrays, designs):
@@ -227,8 +229,8 @@ def vehicle_at(d0, arrays, designs):
     parts = []
     for d3, d5 in designs:
         a3, a5 = d3 - d0[0], d5 - d0[1]
-        parts.append((arrays["M"], arrays["C0"] + a3 * arrays["C3"] + a5 * arrays["C5"], arrays["K"], arrays["B"],
-                      arrays["Dz"], arrays["Dv0"] + a3 * arrays["Dv3"] + a5 * arrays["Dv5"], arrays["D"]))
+        parts.append((arrays["M"], arrays["C"] + a3 * arrays["C_0"] + a5 * arrays["C_1"], arrays["K"], arrays["B"],
+                      arrays["Dz"], arrays["Dv"] + a3 * arrays["Dv_0"] + a5 * arrays["Dv_1"], arrays["D"]))
     return tuple(np.concatenate(x) for x in zip(*parts, strict=True))
 
 
@@ -271,7 +273,7 @@ def test_modal_form_takes_the_schur_route_and_flags_defective_modes(vehicle_bank
     # (a double, defective eigenvalue: condition number ~1e16 on both routes) is flagged by
     # both, a lightly damped one (~1.1 and ~1.2) by neither.
     _, arrays = vehicle_bank
-    vehicle = tuple(arrays[k][0] for k in ("M", "C0", "K", "B", "Dz", "Dv0"))
+    vehicle = tuple(arrays[k][0] for k in ("M", "C", "K", "B", "Dz", "Dv"))
     rng = np.random.default_rng(7)
     rand = tuple(x[0] for x in random_model(rng)[:6])
     quarter = (np.diag([400.0, 40.0]), np.array([[1500.0, -1500.0], [-1500.0, 1600.0]]),
@@ -317,7 +319,7 @@ def test_badly_scaled_vehicle_coordinates_give_the_same_power(vehicle_bank, rout
     # equal to the SI model's to rounding: seen 3.5e-13 (Schur) and 2.0e-13 (dgeev) on four
     # samples, 2.3e-9 on the Schur route with the balancing switched off; asserted at 1e-10.
     _, arrays = vehicle_bank
-    M, C, K, B, Dz, Dv = (arrays[k][:1] for k in ("M", "C0", "K", "B", "Dz", "Dv0"))
+    M, C, K, B, Dz, Dv = (arrays[k][:1] for k in ("M", "C", "K", "B", "Dz", "Dv"))
     D = arrays["D"][:1]
     Sd = np.diag(np.geomspace(1e-3, 1e3, M.shape[1]))
     f, wq = gl_log_rule(0.5, 80.0, 12)

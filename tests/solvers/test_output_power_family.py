@@ -86,18 +86,21 @@ def test_quarter_car_family_matches_closed_form_and_plain_path(route):
 
 @pytest.fixture(scope="module")
 def vehicle_family_data():
-    from robustmbs.study import default_config
-    from robustmbs.study._problem import affine_linear_model, sample_parameters
+    from robustmbs.study import case_of, default_config, sample_parameters
+    from robustmbs.study._case_frequency import linear_arrays
 
-    cfg = default_config()
-    arrays, _ = affine_linear_model(cfg, sample_parameters(cfg, np.arange(4), 1.0), cfg.design.d_init)
+    # the reference case's design variables are (d3, d5): slopes C_0, Dv_0 (d3), C_1, Dv_1 (d5)
+    case = case_of(default_config())
+    assert case.design_names == ("d3", "d5")
+    params, mult = sample_parameters(case, np.arange(4), 1.0)
+    arrays = linear_arrays(case, params, mult, case.d_init, slopes=True)
     f, wq = gl_log_rule(0.5, 17.3, 24)
     w = wq * 1e-5 / f**2
     L = delayed_inputs_mixing(f, delay=2.7 / 6.1)
-    d5 = 100.0 - cfg.design.d_init[1]  # the least damped seats
-    model = (arrays["M"], arrays["C0"] + d5 * arrays["C5"], arrays["K"], arrays["B"], arrays["Dz"],
-             arrays["Dv0"] + d5 * arrays["Dv5"], arrays["D"])
-    return model, arrays["C3"], arrays["Dv3"], f, w, L
+    d5 = 100.0 - case.d_init[1]  # the least damped seats
+    model = (arrays["M"], arrays["C"] + d5 * arrays["C_1"], arrays["K"], arrays["B"], arrays["Dz"],
+             arrays["Dv"] + d5 * arrays["Dv_1"], arrays["D"])
+    return model, arrays["C_0"], arrays["Dv_0"], f, w, L
 
 
 def test_vehicle_family_over_and_beyond_the_box(vehicle_family_data):

@@ -3,8 +3,8 @@ frequency routes, design variables on stiffness, element forces against closed f
 
 References and tolerances:
 
-- the reference study as a case file against the embedded study: the same operations in the
-  same order, so the numbers are equal bit for bit (no tolerance);
+- the embedded reference study against the numbers of the former vehicle-specific study path
+  (recorded): the same operations in the same order, so equal bit for bit (no tolerance);
 - the general (re-linearising) route against the affine one: the same linear model by two
   computations (closed-form damping slopes vs a new linearisation at each design): equal to
   the linearisation's finite-difference round-off, 1e-8 relative;
@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,10 +32,9 @@ from robustmbs.study import (
     CaseProblem,
     build_case,
     default_config,
-    load_case_config,
-    run_case,
+    load_config,
     run_study,
-    validate_case_config,
+    validate_config,
 )
 from robustmbs.study._case import sample_parameters
 from robustmbs.study._case_frequency import CaseBank, frequency_rule, linear_arrays
@@ -73,23 +73,29 @@ def bank_of(case, n: int, level: float = 1.0) -> CaseBank:
     return CaseBank(arrays, np.ones(n, bool), tuple(case.d_init), np.arange(n))
 
 
+GOLDEN = Path(__file__).parent / "data" / "reference_tiny.json"
+
+
 @pytest.mark.slow
-def test_reference_case_file_gives_the_reference_study_numbers(tmp_path):
-    old = default_config().with_budget(**TINY).with_changes("execution", executor="serial")
-    new = load_case_config("examples/reference_case.toml", execution={"executor": "serial"}).with_budget(**TINY)
-    so = run_study(old, out=tmp_path / "old", report=False).summary
-    sn = run_case(new, out=tmp_path / "new", report=False).summary
-    assert sn["V"] == so["V"]
-    assert sn["d_opt"] == so["d_opt"]
+def test_the_reference_study_gives_the_numbers_of_the_vehicle_specific_path(tmp_path):
+    """The embedded reference study through the case path gives, bit for bit, the numbers the
+    former vehicle-specific study path gave at the same tiny budget (recorded in
+    tests/study/data/reference_tiny.json before that path was removed)."""
+    golden = json.loads(GOLDEN.read_text("utf-8"))
+    cfg = default_config().with_budget(**golden["budget"]).with_changes("execution", executor="serial")
+    s = run_study(cfg, out=tmp_path / "out", report=False).summary
+    assert s["V"] == golden["V"]
+    assert s["d_init"] == golden["d_init"] and s["d_opt"] == golden["d_opt"]
     for col in ("init", "opt", "init_time", "opt_time"):
-        for key in ("mean_G", "mean_G_ci", "var_G", "var_G_ci", "D", "D_ci"):
-            assert sn[col][key] == so[col][key], (col, key)
-    assert sn["robustness"]["d_opt"] == so["robustness"]["d_opt"]
-    assert sn["design_names"] == ["d3", "d5"] and sn["performance_names"] == ["G1", "G2"]
+        for key, value in golden[col].items():
+            assert s[col][key] == value, (col, key)
+    for key, value in golden["robustness"].items():
+        assert s["robustness"][key] == value, key
+    assert s["design_names"] == ["d3", "d5"] and s["performance_names"] == ["G1", "G2"]
 
 
 def test_general_route_equals_the_affine_route():
-    case = build_case(validate_case_config(quarter_case()))
+    case = build_case(validate_config(quarter_case()))
     assert case.affine
     general = dataclasses.replace(case, affine=False)
     bank_a, bank_g = bank_of(case, 5), bank_of(general, 5)
@@ -108,7 +114,7 @@ def test_stiffness_variable_equals_a_rebuild_of_the_model_at_each_design():
     data["design"] = {"variables": [
         {"name": "spring_rate", "init": 22000.0, "lower": 10000.0, "upper": 60000.0,
          "targets": [{"element": "suspension", "quantity": "stiffness"}]}]}
-    case = build_case(validate_case_config(data))
+    case = build_case(validate_config(data))
     assert not case.affine
     ks = np.array([12000.0, 22000.0, 50000.0])
     prob = CaseProblem(case, speed=20.0, bank=lambda lv: bank_of(case, 6), n_samples=6, scaled=True)
@@ -116,7 +122,7 @@ def test_stiffness_variable_equals_a_rebuild_of_the_model_at_each_design():
     for j, k in enumerate(ks):
         # the same case with the spring rate in the model and a dummy design (the damper at its value)
         d = quarter_case(model={"factory": "quarter_car", "arguments": {"suspension_stiffness": float(k)}})
-        ref = build_case(validate_case_config(d))
+        ref = build_case(validate_config(d))
         Gr, okr = CaseProblem(ref, speed=20.0, bank=lambda lv, r=ref: bank_of(r, 6), n_samples=6,
                               scaled=True).performance_batch(ref.d_init[None])
         np.testing.assert_allclose(G[j], Gr[0], rtol=1e-12)
@@ -126,7 +132,7 @@ def test_stiffness_variable_equals_a_rebuild_of_the_model_at_each_design():
 
 
 def test_tyre_load_against_the_closed_form_quarter_car():
-    case = build_case(validate_case_config(quarter_case()))
+    case = build_case(validate_config(quarter_case()))
     prob = CaseProblem(case, speed=20.0, bank=lambda lv: bank_of(case, 1, 0.0), n_samples=1)
     G, ok = prob.performance(case.d_init, 0.0)
     f, w = frequency_rule(case, 20.0)
@@ -216,7 +222,7 @@ def test_bad_cases_get_one_error_listing_every_problem(tmp_path):
         {"name": "k", "init": 1.0, "lower": 5.0, "upper": 2.0,
          "targets": [{"element": "spring", "quantity": "stiffness"}]}]}
     with pytest.raises(InputError) as err:
-        validate_case_config(data)
+        validate_config(data)
     msg = str(err.value)
     assert "`init` = 9000 must lie in [300, 5000]" in msg and "inverted interval" in msg
     # names are checked against the model, all at once, with the names that exist
@@ -225,19 +231,19 @@ def test_bad_cases_get_one_error_listing_every_problem(tmp_path):
     data["performance"][0]["body"] = "chassis"
     data["uncertainty"]["elements"] = {"tire": {"stiffness_cov": 0.1}}
     with pytest.raises(InputError) as err:
-        build_case(validate_case_config(data))
+        build_case(validate_config(data))
     msg = str(err.value)
     assert "'no_such_damper' matches no element" in msg and "'suspension'" in msg
     assert "body 'chassis' is not in the model" in msg and "'sprung'" in msg
     assert "'tire' matches no element" in msg
     with pytest.raises(InputError, match=r"module .nowhere_to_be_found. cannot be imported.*ModuleNotFoundError"):
-        build_case(validate_case_config(quarter_case(model={"factory": "nowhere_to_be_found:build"})))
+        build_case(validate_config(quarter_case(model={"factory": "nowhere_to_be_found:build"})))
     cal = quarter_case()
     cal["excitation"] = {**cal["excitation"], "speed": "calibrate",
                          "calibration": {"component": "G9", "target": 1.0}}
     with pytest.raises(InputError, match=r"`excitation\.calibration\.component` = .G9. must be one of"):
-        validate_case_config(cal)
+        validate_config(cal)
     bad = tmp_path / "bad.toml"
     bad.write_bytes(b"\xff\xfe binary")
     with pytest.raises(InputError, match="must be UTF-8 text"):
-        load_case_config(bad)
+        load_config(bad)

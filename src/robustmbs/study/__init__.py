@@ -1,20 +1,20 @@
-"""robustmbs.study: robust-design studies, from one file or command.
+"""robustmbs.study: robust-design studies of any model, from one file or command.
 
-- robust-design cases for any model: :func:`load_case_config` (a case file, TOML) into a
-  :class:`CaseConfig`, :func:`build_case` against its model into a :class:`Case`, and
-  :func:`run_case` (the whole study of it into a results directory), with
-  :class:`CaseProblem` (``performance(d, level)`` for :mod:`robustmbs.design`);
+A study runs a **case**: a model (a factory of one's own module or a built-in), its uncertain
+parameters X^f, its named design variables X^d, the excitation, and the performance
+components g with their targets g*. The embedded default is the paper's application, the
+reference vehicle on an ISO 8608 road (``reference_study.toml``).
 
-The reference ride-comfort study of the paper:
-
-- :func:`load_config` / :func:`default_config`: a study file (TOML), validated into a
-  :class:`StudyConfig` (one error listing every problem with its place in the file);
-- :func:`run_study`: the whole study into a results directory (``summary.json``,
-  ``study.nc``, ``table1.md``/``.csv``, then figures and report);
+- :func:`load_config` / :func:`default_config`: a case file (TOML), validated into a
+  :class:`CaseConfig` (alias :data:`StudyConfig`; one error listing every problem with its
+  place in the file); :func:`build_case` resolves it against its model into a :class:`Case`
+  (every name checked, every problem at once);
+- :func:`run_study` (alias :func:`run_case`): the whole study into a results directory
+  (``summary.json``, ``study.nc``, ``table1.md``/``.csv``, the figures and the report);
 - the pieces, for scripts and the command line: :func:`calibrate_speed`,
   :func:`simulate_design` (one deterministic run), :func:`propagate` (Monte Carlo at one
-  design), :func:`optimize_design`, :func:`robustness_study`, and
-  :class:`RideComfortProblem` (``performance(d, level)`` for :mod:`robustmbs.design`);
+  design), :func:`optimize_design`, :func:`robustness_study`, and :class:`CaseProblem`
+  (``performance(d, level)`` for :mod:`robustmbs.design`);
 - from a finished results directory: :func:`make_figures` (the paper's figures and more) and
   :func:`write_report` (a self-contained HTML report), with :data:`PAPER_RESULTS`.
 """
@@ -30,13 +30,18 @@ from robustmbs.study._api import (
     robustness_study,
     simulate_design,
 )
-from robustmbs.study._case import Case, build_case, case_of
-from robustmbs.study._case_config import CaseConfig, is_case_document, load_case_config, validate_case_config
+from robustmbs.study._case import Case, as_case, build_case, case_of, parameter_space, sample_parameters
+from robustmbs.study._case_config import (
+    CaseConfig,
+    StudyConfig,
+    default_config,
+    is_case_document,
+    load_config,
+    validate_config,
+)
 from robustmbs.study._case_frequency import CaseProblem
-from robustmbs.study._case_run import calibrate, run_case
-from robustmbs.study._config import FULL_BUDGET, StudyConfig, default_config, load_config
-from robustmbs.study._problem import RideComfortProblem, parameter_space
-from robustmbs.study._run import PAPER, StudyResult, calibrate_speed, run_study
+from robustmbs.study._config import FULL_BUDGET
+from robustmbs.study._run import PAPER, StudyResult, calibrate_speed, run_case, run_study
 
 # The figures and the report need matplotlib, which takes about a second to import: they
 # are loaded on first use, so that importing the study (a Monte Carlo worker does) stays cheap.
@@ -76,16 +81,14 @@ __all__ = [
     "FigureFiles",
     "Optimisation",
     "Propagation",
-    "RideComfortProblem",
     "StudyConfig",
     "StudyResult",
+    "as_case",
     "build_case",
-    "calibrate",
     "calibrate_speed",
     "case_of",
     "default_config",
     "is_case_document",
-    "load_case_config",
     "load_config",
     "load_results",
     "make_figures",
@@ -95,7 +98,8 @@ __all__ = [
     "robustness_study",
     "run_case",
     "run_study",
+    "sample_parameters",
     "simulate_design",
-    "validate_case_config",
+    "validate_config",
     "write_report",
 ]

@@ -36,8 +36,8 @@ from robustmbs.errors import InputError, ProblemCollector
 from robustmbs.stochastic import Gamma, IsoRoad, ParameterSpace, RandomDirection, RandomPoint, RandomRigidBody
 from robustmbs.study._case_config import BUILTIN_FACTORIES, CaseConfig
 
-__all__ = ["Case", "DesignVariable", "Output", "apply_design", "build_case", "case_of", "parameter_space",
-           "sample_parameters"]
+__all__ = ["Case", "DesignVariable", "Output", "apply_design", "as_case", "build_case", "case_of",
+           "parameter_space", "sample_parameters"]
 
 
 # -- the model ------------------------------------------------------------------------------
@@ -276,7 +276,7 @@ def build_case(config: CaseConfig, base_dir: str | Path | None = None) -> Case:
     Parameters
     ----------
     config : CaseConfig
-        The validated case (:func:`robustmbs.study.load_case_config`).
+        The validated case (:func:`robustmbs.study.load_config`).
     base_dir : str or pathlib.Path, optional
         The case file's folder: a factory module next to it is importable.
 
@@ -292,7 +292,7 @@ def build_case(config: CaseConfig, base_dir: str | Path | None = None) -> Case:
         names that exist), a design variable on a parameter that is also uncertain, ...
     """
     if not isinstance(config, CaseConfig):
-        raise InputError(f"`config` must be a CaseConfig (see load_case_config), got {type(config).__name__}")
+        raise InputError(f"`config` must be a CaseConfig (see load_config), got {type(config).__name__}")
     base = None if base_dir is None else Path(base_dir).resolve()
     spec = config.model.factory
     fn = _factory(spec, base)
@@ -602,9 +602,20 @@ def _excitation(config: CaseConfig, asm: mb.Assembly, model: mb.Model, pc: Probl
 
 @functools.lru_cache(maxsize=8)
 def _cached(text: str, base: str | None) -> Case:
-    from robustmbs.study._case_config import validate_case_config
+    from robustmbs.study._case_config import validate_config
 
-    return build_case(validate_case_config(json.loads(text)), base)
+    return build_case(validate_config(json.loads(text)), base)
+
+
+def as_case(config: Any) -> Case:
+    """``config`` if it is a built :class:`Case`, else the built case of a :class:`CaseConfig`
+    (cached per process)."""
+    if isinstance(config, Case):
+        return config
+    if isinstance(config, CaseConfig):
+        return case_of(config)
+    raise InputError(f"`config` must be a StudyConfig (a validated case file: load_config) or a Case, got "
+                     f"{type(config).__name__}")
 
 
 def case_of(config: CaseConfig, base_dir: str | Path | None = None) -> Case:

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import itertools
 import tomllib
+from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -44,7 +45,9 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from robustmbs.comfort import WEIGHTING_PARAMETERS
 from robustmbs.errors import InputError
+from robustmbs.stochastic import MAX_DIRECTION_DISPERSION
 from robustmbs.study._config import (
+    _INERTIA_DISPERSION_MAX,
     BudgetConfig,
     Cov,
     ExecutionConfig,
@@ -65,9 +68,12 @@ __all__ = [
     "ElementLaw",
     "ExcitationConfig",
     "PerformanceConfig",
+    "StudyConfig",
     "TargetConfig",
-    "load_case_config",
-    "validate_case_config",
+    "default_config",
+    "is_case_document",
+    "load_config",
+    "validate_config",
 ]
 
 #: The built-in model factories a case may name without a module.
@@ -393,8 +399,8 @@ class PerformanceConfig(_Section):
 
 
 class CaseConfig(_Section):
-    """A whole robust-design case. Build with :func:`load_case_config` (a TOML file) or from a
-    dict with :func:`validate_case_config`; :func:`robustmbs.study.build_case` resolves it
+    """A whole robust-design case. Build with :func:`load_config` (a TOML file) or from a
+    dict with :func:`validate_config`; :func:`robustmbs.study.build_case` resolves it
     against its model."""
 
     name: str = "robust-design case"
@@ -428,9 +434,39 @@ class CaseConfig(_Section):
         clash = sorted(dvars & set(names))
         if clash:
             problems.append(f"names {clash} are both design variables and performance components")
+        problems += self._level_problems()
         if problems:
             raise ValueError("; ".join(problems))
         return self
+
+    def _level_problems(self) -> list[str]:
+        # Each level replaces `uncertainty.level` for one stage and multiplies every
+        # dispersion; a product out of its law's range would fail only when that stage runs,
+        # after the stages before it (the robustness stage, at the highest level, comes last).
+        u = self.uncertainty
+        levels = {"uncertainty.level": u.level}
+        levels.update({f"budget.robustness_levels[{i}]": x for i, x in enumerate(self.budget.robustness_levels)})
+        gamma, sg = (1.0, False, "a Gamma law's coefficient of variation"), \
+            (_INERTIA_DISPERSION_MAX, False, "the SG+ dispersion of a 3x3 inertia tensor")
+        values: dict[str, tuple[float, tuple[float, bool, str]]] = {}
+        for p, law in u.bodies.items():
+            values[f"uncertainty.bodies.{p}.mass_cov"] = (law.mass_cov, gamma)
+            values[f"uncertainty.bodies.{p}.inertia_dispersion"] = (law.inertia_dispersion, sg)
+        for p, law in u.elements.items():
+            values[f"uncertainty.elements.{p}.stiffness_cov"] = (law.stiffness_cov, gamma)
+            values[f"uncertainty.elements.{p}.damping_cov"] = (law.damping_cov, gamma)
+        for p, law in u.joints.items():
+            values[f"uncertainty.joints.{p}.axis_dispersion"] = (
+                law.axis_dispersion, (MAX_DIRECTION_DISPERSION, True, "a RandomDirection's dispersion, rad"))
+        for i, v in enumerate(self.design.variables):
+            values[f"design.variables[{i}].cov"] = (v.cov, gamma)
+        return [
+            f"`{where}` = {level:g} scales `{key}` = {x:g} to {level * x:g}, which must be "
+            f"{'<=' if closed else '<'} {bound:.6g} ({what}); lower the level or the hyperparameter"
+            for where, level in levels.items()
+            for key, (x, (bound, closed, what)) in values.items()
+            if (level * x > bound if closed else level * x >= bound)
+        ]
 
     @property
     def design_names(self) -> tuple[str, ...]:
@@ -444,10 +480,20 @@ class CaseConfig(_Section):
         """A copy with budget entries changed (validated)."""
         data = self.model_dump()
         data["budget"].update(changes)
-        return validate_case_config(data)
+        return validate_config(data)
+
+    def with_changes(self, section: str, **changes: Any) -> CaseConfig:
+        """A copy with entries of one section changed (validated); ``section=""``: top level."""
+        data = self.model_dump()
+        (data[section] if section else data).update(changes)
+        return validate_config(data)
 
 
-def validate_case_config(data: dict[str, Any], *, source: str = "case") -> CaseConfig:
+#: The former name of the study file's config: a study file is a case file.
+StudyConfig = CaseConfig
+
+
+def validate_config(data: dict[str, Any], *, source: str = "case") -> CaseConfig:
     """Validate a case given as a dict (the TOML document's tables); one InputError for all problems."""
     try:
         return CaseConfig.model_validate(data)
@@ -455,13 +501,14 @@ def validate_case_config(data: dict[str, Any], *, source: str = "case") -> CaseC
         raise InputError(_problems(err, source)) from None
 
 
-def load_case_config(path: str | Path, **overrides: Any) -> CaseConfig:
-    """Read and validate a case file (TOML).
+def load_config(path: str | Path | None = None, **overrides: Any) -> CaseConfig:
+    """Read and validate a case (study) file, TOML; None gives the embedded reference study.
 
     Parameters
     ----------
-    path : str or pathlib.Path
-        The case file.
+    path : str or pathlib.Path, optional
+        The case file. Default: ``robustmbs/study/reference_study.toml``, the paper's
+        application with the reference vehicle.
     **overrides
         Top-level entries replacing the file's (e.g. ``seed=3``).
 
@@ -473,22 +520,44 @@ def load_case_config(path: str | Path, **overrides: Any) -> CaseConfig:
     ------
     InputError
         One error listing every problem, each with its place in the file.
+
+    Examples
+    --------
+    >>> cfg = load_config()
+    >>> cfg.design_names, cfg.performance_names, cfg.excitation.speed
+    (('d3', 'd5'), ('G1', 'G2'), 'calibrate')
     """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"`path` must be an existing case file (TOML), got {str(p)!r}")
+    if path is None:
+        raw = resources.files("robustmbs.study").joinpath("reference_study.toml").read_bytes()
+        source = "reference_study.toml (embedded)"
+    else:
+        p = Path(path)
+        if not p.is_file():
+            what = "a folder" if p.is_dir() else "missing"
+            raise InputError(f"`path` must be an existing case file (TOML), got {str(p)!r} ({what})")
+        try:
+            raw = p.read_bytes()
+        except OSError as err:
+            raise InputError(f"`path` {str(p)!r} cannot be read: {err.strerror}") from None
+        source = str(p)
     try:
-        text = p.read_bytes().decode("utf-8")
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as err:
-        raise InputError(f"{p}: a case file must be UTF-8 text (TOML), but byte {err.start} is not UTF-8") from None
+        raise InputError(f"{source}: a case file must be UTF-8 text (TOML), but byte {err.start} is not "
+                         "UTF-8") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise InputError(f"{p}: not valid TOML: {err}") from None
+        raise InputError(f"{source}: not valid TOML: {err}") from None
     except RecursionError:
-        raise InputError(f"{p}: nested too deeply to be a case file") from None
+        raise InputError(f"{source}: nested too deeply to be a case file") from None
     data.update(overrides)
-    return validate_case_config(data, source=str(p))
+    return validate_config(data, source=source)
+
+
+def default_config() -> CaseConfig:
+    """The embedded reference study (the paper's application with the reference vehicle)."""
+    return load_config(None)
 
 
 def is_case_document(data: dict[str, Any]) -> bool:
