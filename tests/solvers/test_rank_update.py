@@ -1,8 +1,9 @@
 """transfer_functions_rank_update: a family of low-rank damping changes from one modal form.
 
 Checked against the per-design modal path (transfer_functions at each damping, the study's
-per-design response_psd and G) on the reference vehicle, and against the quarter car's closed
-form, with a rank-1 change of the suspension damper that also changes the output's Dv.
+per-design PSD and G: CaseProblem.psd and performance_batch) on the reference vehicle, and
+against the quarter car's closed form, with a rank-1 change of the suspension damper that also
+changes the output's Dv.
 """
 
 from __future__ import annotations
@@ -13,14 +14,8 @@ import pytest
 from robustmbs.errors import InputError
 from robustmbs.models import quarter_car_frf
 from robustmbs.solvers import transfer_functions, transfer_functions_rank_update
-from robustmbs.study import default_config
-from robustmbs.study._problem import (
-    LinearBank,
-    RideComfortProblem,
-    affine_linear_model,
-    response_psd,
-    sample_parameters,
-)
+from robustmbs.study import CaseProblem, case_of, default_config, sample_parameters
+from robustmbs.study._case_frequency import CaseBank, linear_arrays, mixing
 
 QC = {"ms": 400.0, "mu": 40.0, "ks": 2.0e4, "cs": 1500.0, "kt": 2.0e5, "ct": 100.0}
 
@@ -67,10 +62,12 @@ def test_quarter_car_without_dv_update_is_a_different_model():
 
 @pytest.fixture(scope="module")
 def vehicle_bank():
-    cfg = default_config()
-    params = sample_parameters(cfg, np.arange(3), 1.0)
-    arrays, _ = affine_linear_model(cfg, params, cfg.design.d_init)
-    return cfg, arrays, np.asarray(cfg.design.d_init, float)
+    # the reference case: design variables (d3, d5), slopes C_0, Dv_0 (d3) and C_1, Dv_1 (d5)
+    case = case_of(default_config())
+    assert case.design_names == ("d3", "d5")
+    params, mult = sample_parameters(case, np.arange(3), 1.0)
+    arrays = linear_arrays(case, params, mult, case.d_init, slopes=True)
+    return case, arrays, np.asarray(case.d_init, float)
 
 
 GRID_D3 = np.array([400.0, 2217.0, 3800.0])
@@ -85,34 +82,57 @@ def test_vehicle_transfer_functions_match_per_design_path(vehicle_bank):
     M, K, B, Dz, D = (arrays[k] for k in ("M", "K", "B", "Dz", "D"))
     worst = 0.0
     for d5 in GRID_D5:
-        C = arrays["C0"] + (d5 - d_ref[1]) * arrays["C5"]
-        Dv = arrays["Dv0"] + (d5 - d_ref[1]) * arrays["Dv5"]
-        H = transfer_functions_rank_update(M, C, K, B, Dz, Dv, D, f, dC=arrays["C3"], dDv=arrays["Dv3"],
+        C = arrays["C"] + (d5 - d_ref[1]) * arrays["C_1"]
+        Dv = arrays["Dv"] + (d5 - d_ref[1]) * arrays["Dv_1"]
+        H = transfer_functions_rank_update(M, C, K, B, Dz, Dv, D, f, dC=arrays["C_0"], dDv=arrays["Dv_0"],
                                            scales=GRID_D3 - d_ref[0])
         for j, d3 in enumerate(GRID_D3):
             a = d3 - d_ref[0]
-            ref = transfer_functions(M, C + a * arrays["C3"], K, B, Dz, Dv + a * arrays["Dv3"], D, f)
+            ref = transfer_functions(M, C + a * arrays["C_0"], K, B, Dz, Dv + a * arrays["Dv_0"], D, f)
             worst = max(worst, float(np.max(np.abs(H[:, j] - ref)) / np.max(np.abs(ref))))
     assert worst < 1e-8
 
 
+def rank_update_psd(case, arrays, d_ref, ds, f, speed):
+    """PSD (n_designs, S, n_g, n_f) [(m/s^2)^2/Hz] of the case's outputs by rank updates: one
+    modal form per sample and d5, the d3 values of that d5 by transfer_functions_rank_update
+    (slope C_0, Dv_0), then the road's mixing (the rear wheels delayed) and its PSD."""
+    L = mixing(case, f, speed)
+    S_road = case.excitation.road.psd_temporal(f, speed)
+    M, K, B, Dz, D = (arrays[k] for k in ("M", "K", "B", "Dz", "D"))
+    out = np.empty((ds.shape[0], M.shape[0], case.n_g, f.size))
+    for d5 in np.unique(ds[:, 1]):
+        js = np.flatnonzero(ds[:, 1] == d5)
+        C = arrays["C"] + (d5 - d_ref[1]) * arrays["C_1"]
+        Dv = arrays["Dv"] + (d5 - d_ref[1]) * arrays["Dv_1"]
+        H = transfer_functions_rank_update(M, C, K, B, Dz, Dv, D, f, dC=arrays["C_0"], dDv=arrays["Dv_0"],
+                                           scales=ds[js, 0] - d_ref[0])
+        HL = np.einsum("sjfou,fut->jsfot", H, L)
+        out[js] = np.moveaxis((np.abs(HL) ** 2).sum(-1), 2, 3) * S_road
+    return out
+
+
 def test_vehicle_psd_and_G_match_per_design_path(vehicle_bank):
-    # reference: the study's per-design path (response_psd, performance_batch) on the same
+    # reference: the study's per-design path (CaseProblem.psd, performance_batch) on the same
     # 3 x 3 tensor grid, plus one design alone in its d5 (taken by the per-design path)
-    cfg, arrays, d_ref = vehicle_bank
+    case, arrays, d_ref = vehicle_bank
     mesh = np.meshgrid(GRID_D3, GRID_D5, indexing="ij")
     ds = np.concatenate([np.stack([m.ravel() for m in mesh], -1), [[1000.0, 333.0]]])
-    bank = LinearBank(arrays, np.ones(3, bool), tuple(d_ref))
-    prob = RideComfortProblem(cfg, speed=20.0, bank=lambda level: bank, n_samples=3)
-    kw = {"speed": prob.speed, "wheelbase": prob.wheelbase, "road": prob.road}
-    fast = response_psd(arrays, d_ref, ds, prob.f, rank_update=True, **kw)
-    slow = response_psd(arrays, d_ref, ds, prob.f, **kw)
+    bank = CaseBank(arrays, np.ones(3, bool), tuple(d_ref))
+    prob = CaseProblem(case, speed=20.0, bank=lambda level: bank, n_samples=3)
+    fast = rank_update_psd(case, arrays, d_ref, ds, prob.f, prob.speed)
+    slow = prob.psd(ds, 1.0, prob.f)
     assert fast.shape == slow.shape == (ds.shape[0], 3, 2, prob.f.size)
     np.testing.assert_allclose(fast, slow, rtol=1e-8, atol=1e-8 * slow.max())
     G_fast, ok_fast = prob.performance_batch(ds, 1.0, rank_update=True)
     G_slow, ok_slow = prob.performance_batch(ds, 1.0)
+    assert ok_slow.all()
     np.testing.assert_allclose(G_fast, G_slow, rtol=1e-8)
     np.testing.assert_array_equal(ok_fast, ok_slow)
+    # the PSD is the one G integrates: G_k^2 = int W_k^2 S_k df on the problem's rule
+    (ks, w), = prob.groups
+    G_psd = np.sqrt(np.einsum("f,dsgf->dsg", w / case.excitation.road.psd_temporal(prob.f, prob.speed), slow))
+    np.testing.assert_allclose(G_psd[..., ks], G_slow, rtol=1e-8)
 
 
 def test_threads_and_zero_scale():
