@@ -6,18 +6,28 @@ from __future__ import annotations
 import pytest
 
 from robustmbs import _warmup
-from robustmbs.study import default_config
+from robustmbs.study import build_case, default_config, validate_config
 
 
 def test_tiny_copy_validates_and_keeps_the_model():
-    from robustmbs.study._config import validate_config
-
     cfg = default_config()
     data, speed = _warmup._tiny(cfg)
     tiny = validate_config(data, source="test")
     assert tiny.execution.executor == "serial" and tiny.budget.map_grid == 2 and tiny.budget.time_samples == 2
-    assert tiny.budget.time_transient > cfg.road.fade_in and tiny.budget.time_duration > tiny.budget.time_transient
+    assert tiny.budget.time_transient > cfg.time.fade_in and tiny.budget.time_duration > tiny.budget.time_transient
     assert tiny.model == cfg.model and tiny.uncertainty == cfg.uncertainty and speed > 0
+    assert tiny.design == cfg.design and tiny.performance == cfg.performance and tiny.excitation == cfg.excitation
+    # a built case gives the same tiny copy as its config
+    assert _warmup._tiny(build_case(cfg)) == (data, speed)
+
+
+@pytest.mark.xfail(strict=True, reason="_warmup._tiny still reads the old `road` section: the case file's "
+                   "[time] fade_in and [excitation] speed are not seen (reported to the lead)")
+def test_tiny_copy_follows_the_case_file_time_and_speed():
+    cfg = default_config().with_changes("time", fade_in=2.0).with_changes("excitation", speed=14.0)
+    data, speed = _warmup._tiny(cfg)
+    tiny = validate_config(data, source="test")
+    assert tiny.budget.time_transient > 2.0 and speed == 14.0
 
 
 @pytest.mark.parametrize("job", ["time path", "frequency path"])
