@@ -202,7 +202,7 @@ def study(
         return
     s = res.summary
     speed = "" if s["V"] is None else f"V = {s['V']:.3f} m/s, "
-    t = Table(title=f"{s['name']}: {speed}d_opt ({_d(s['design_names'], s['d_opt'])})")
+    t = Table(title=f"Table 1, {s['name']}: {speed}d_opt ({_d(s['design_names'], s['d_opt'])})")
     paper = s.get("paper")
     cols = ["", "initial", "optimal", "initial (time)", "optimal (time)"]
     for col in cols + (["paper init", "paper opt"] if paper else []):

@@ -129,7 +129,7 @@ def test_bad_toml_missing_file_and_binary(tmp_path):
         load_config(tmp_path)
     deep = tmp_path / "deep.toml"
     deep.write_text("x = " + "[" * 5000 + "]" * 5000, "utf-8")
-    with pytest.raises(InputError, match="not valid TOML|nested too deeply"):
+    with pytest.raises(InputError, match=r"not valid TOML|nested too deeply"):
         load_config(deep)
 
 
@@ -174,7 +174,7 @@ def test_a_dispersion_out_of_range_at_some_level_is_refused_before_anything_runs
     assert "robustness_levels[3]" not in text  # 1.5 x 0.6 = 0.9 is admissible
     u = cfg.model_dump()["uncertainty"]
     u["bodies"]["body"]["inertia_dispersion"] = 0.3
-    with pytest.raises(InputError, match=r"`uncertainty.level` = 3 scales `uncertainty.bodies.body.inertia_dispersion`"):
+    with pytest.raises(InputError, match=r"`uncertainty.level` = 3 scales `uncertainty.bodies.body.inertia_disp"):
         cfg.with_budget(robustness_levels=(1.0,)).with_changes("uncertainty", **{**u, "level": 3.0})
     # up to the library's own bound, not a rounded copy of it
     u["bodies"]["body"]["inertia_dispersion"] = 0.705

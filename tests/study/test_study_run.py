@@ -14,12 +14,15 @@ from typer.testing import CliRunner
 
 from robustmbs.cli import app
 
-TINY = """
-seed = 7
-[road]
-transient = 1.0
-fade_in = 0.5
-[budget]
+
+def _tiny_case() -> str:
+    """The embedded reference study with seed 7, short records and a tiny budget."""
+    from importlib import resources
+
+    text = resources.files("robustmbs.study").joinpath("reference_study.toml").read_text("utf-8")
+    text = text.replace("seed = 20140601", "seed = 7")
+    text = text.replace("transient = 5.0", "transient = 1.0").replace("fade_in = 1.0", "fade_in = 0.5")
+    return text[: text.index("[budget]")] + """[budget]
 map_grid = 3
 map_samples = 4
 table_samples = 6
@@ -33,9 +36,13 @@ robustness_samples = 3
 maxfev = 8
 robustness_maxfev = 6
 block_size = 2
+
 [execution]
 executor = "serial"
 """
+
+
+TINY = _tiny_case()
 
 SUMMARY_KEYS = {"V", "V_calibration", "d_init", "d_opt", "target", "init", "opt", "init_time", "opt_time",
                 "budget", "seed", "timings_s", "paper", "robustness", "distinguishable", "versions"}

@@ -36,7 +36,7 @@ import xarray as xr
 
 import robustmbs
 from robustmbs import design as rd
-from robustmbs.comfort import periodogram
+from robustmbs.comfort import periodogram, weighting
 from robustmbs.errors import InputError
 from robustmbs.stochastic import make_executor, run_monte_carlo
 from robustmbs.study._case import Case, as_case, build_case
@@ -539,6 +539,24 @@ def _dataset(case, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G
     for name, conv in (("init", conv_init), ("opt", conv_opt)):
         for key, suffix in (("D", ""), ("lo", "_lo"), ("hi", "_hi")):
             data[f"conv_D_{name}{suffix}"] = (("conv",), conv[key][:n_conv], {})
+    wf = np.geomspace(0.1, 400.0, 400)
+    kinds = sorted({o.weighting for o in case.outputs if o.weighting is not None})
+    if kinds:
+        data["weight_f"] = (("f_w",), wf, {"units": "Hz"})
+    for kind in kinds:
+        data[f"weight_{kind.lower()}"] = (("f_w",), weighting(wf, kind),
+                                          {"units": "1", "long_name": f"ISO 2631-1 {kind} magnitude"})
+    # units: the components' own where they share one, else per component (coordinate g_units)
+    g_units = units[0] if len(set(units)) == 1 else "per component: see g_units"
+    d_units = _cost_units(case)
+    for key in ("G_init", "G_opt", "G_init_time", "G_opt_time"):
+        data[key][2].setdefault("units", g_units)
+    for key in data:
+        if key.startswith(("map_D", "map_var", "map_bias2", "rob_D", "conv_D")):
+            data[key][2].setdefault("units", d_units)
+    data["rob_d_opt"][2].setdefault("units", ", ".join(v.units or "1" for v in case.variables))
+    data["road_psd_target"][2].setdefault("units", "m^2/Hz")
+    data["road_psd_estimate"][2].setdefault("units", "m^2/Hz")
     ds = xr.Dataset({k: xr.Variable(dd, np.asarray(v), attrs) for k, (dd, v, attrs) in data.items()})
     ds = ds.assign_coords(g=list(case.performance_names), point=list(case.performance_names),
                           design=list(case.design_names), g_units=("g", units))
@@ -547,6 +565,16 @@ def _dataset(case, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G
                      "d_init": summary["d_init"], "d_opt": summary["d_opt"], "seed": case.config.seed,
                      "robustmbs_version": robustmbs.__version__})
     return ds
+
+
+def _cost_units(case: Case) -> str:
+    """The units of D: the components' squared unit where every weight is 1 and the units agree,
+    else the weighted sum's (the weights carry the conversion)."""
+    units = {o.units for o in case.outputs}
+    if len(units) == 1 and all(o.weight == 1.0 for o in case.outputs):
+        u = units.pop()
+        return {"m/s^2": "m^2/s^4", "m": "m^2", "N": "N^2"}.get(u, f"({u})^2")
+    return "sum of weight x (component units)^2"
 
 
 def _fmt(v: float, ci: list[float]) -> str:
@@ -593,8 +621,10 @@ def _write(out: Path, summary: dict, ds: xr.Dataset) -> None:
     def write_csv(p: Path) -> None:
         with open(p, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
+            paper = s.get("paper")
             w.writerow(["quantity", *(f"{c}{x}" for c in ("initial_frequency", "optimal_frequency", "initial_time",
-                                                           "optimal_time") for x in ("", "_lo", "_hi"))])
+                                                           "optimal_time") for x in ("", "_lo", "_hi")),
+                        *(["paper_initial", "paper_optimal"] if paper else [])])
             keys = [("mean", "mean_G", i) for i in range(len(s["performance_names"]))] + \
                    [("var", "var_G", i) for i in range(len(s["performance_names"]))] + [("", "D", None)]
             for prefix, key, i in keys:
@@ -604,6 +634,8 @@ def _write(out: Path, summary: dict, ds: xr.Dataset) -> None:
                     v = s[c][key] if i is None else s[c][key][i]
                     ci = s[c][f"{key}_ci"] if i is None else s[c][f"{key}_ci"][i]
                     row += [v, ci[0], ci[1]]
+                if paper:
+                    row += ["", ""] if i is None else [paper["init"][key][i], paper["opt"][key][i]]
                 w.writerow(row)
 
     replace(out / "table1.csv", write_csv)
