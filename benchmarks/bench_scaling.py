@@ -3,10 +3,10 @@
 1. Throughput (samples/s) of a real evaluator with SerialExecutor, ProcessExecutor(1),
    ProcessExecutor(2) and a Dask LocalCluster of 2 workers with 1 thread each; speed-up
    against serial. ``--evaluator time`` (default): the paper's method, the study's
-   ``TimeDomainEvaluator`` (nonlinear integration of the reference vehicle at 1/512 s on its
-   own road, periodogram, G) on records of ``--duration`` s; ``linearisation``: the study's
-   ``LinearisationEvaluator`` (2 ms of compiled work per sample and 50 kB of results: the
-   transfer to the driver then weighs). One numba thread per process, so that serial is one
+   ``CaseTimeDomain`` on the reference case (nonlinear integration of the reference vehicle
+   at 1/512 s on its own road, periodogram, G) on records of ``--duration`` s;
+   ``linearisation``: the study's ``CaseLinearisation`` (2 ms of compiled work per sample and
+   50 kB of results: the transfer to the driver then weighs). One numba thread per process, so that serial is one
    core. Worker start-up is excluded (each executor is warmed on one block first), as a
    long run amortises it.
 2. Memory: peak RSS of ``run_monte_carlo(..., store=..., keep_in_memory=False)`` as the sample
@@ -41,8 +41,9 @@ from robustmbs.stochastic import (
     SerialExecutor,
     run_monte_carlo,
 )
-from robustmbs.study import default_config
-from robustmbs.study._problem import LinearisationEvaluator, TimeDomainEvaluator
+from robustmbs.study import case_of, default_config
+from robustmbs.study._case_frequency import CaseLinearisation
+from robustmbs.study._case_time import CaseTimeDomain
 
 
 def psd_evaluator(block):
@@ -63,12 +64,13 @@ def _memory_child(n: int, store: str) -> None:
 
 
 def throughput(n: int, block: int, evaluator: str, duration: float) -> None:
-    cfg = default_config()
+    cfg = default_config()  # the embedded reference case (a vehicle model: no base_dir)
+    d_init = tuple(float(x) for x in case_of(cfg).d_init)
     if evaluator == "time":
         cfg = cfg.with_changes("budget", time_duration=duration, time_transient=min(2.0, duration / 2))
-        ev = TimeDomainEvaluator(cfg, (tuple(cfg.design.d_init),), 6.12, 1.0)
+        ev = CaseTimeDomain(cfg, None, (d_init,), 6.12, 1.0)
     else:
-        ev = LinearisationEvaluator(cfg, 1.0, tuple(cfg.design.d_init))
+        ev = CaseLinearisation(cfg, None, 1.0, d_init)
     rows = []
     makers = [("serial", SerialExecutor), ("process x1", lambda: ProcessExecutor(1)),
               ("process x2", lambda: ProcessExecutor(2)),
