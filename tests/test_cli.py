@@ -13,13 +13,16 @@ from typer.testing import CliRunner
 
 from robustmbs.cli import app
 
-TINY = """
-seed = 3
-[road]
-speed = 6.0
-transient = 1.0
-fade_in = 0.5
-[budget]
+
+def _tiny() -> str:
+    """The embedded reference study at a given speed, with short records and a tiny budget."""
+    from importlib import resources
+
+    text = resources.files("robustmbs.study").joinpath("reference_study.toml").read_text("utf-8")
+    text = text.replace("seed = 20140601", "seed = 3").replace('speed = "calibrate"', "speed = 6.0")
+    text = text.replace("transient = 5.0", "transient = 1.0").replace("fade_in = 1.0", "fade_in = 0.5")
+    text = text[: text.index("[excitation.calibration]")] + text[text.index("[time]"):]
+    return text[: text.index("[budget]")] + """[budget]
 map_grid = 2
 map_samples = 3
 table_samples = 3
@@ -32,9 +35,13 @@ robustness_grid = 2
 robustness_samples = 2
 maxfev = 5
 robustness_maxfev = 5
+
 [execution]
 executor = "serial"
 """
+
+
+TINY = _tiny()
 
 runner = CliRunner()
 
@@ -89,23 +96,24 @@ def test_help_shows_every_help_string_whole(path, command):
 
 
 def test_simulate_writes_histories_and_psds(tiny, tmp_path):
-    res = runner.invoke(app, ["simulate", str(tiny), "--design", "665", "669", "--out", str(tmp_path)])
+    res = runner.invoke(app, ["simulate", str(tiny), "--design", "665,669", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
-    assert "time path:" in res.output and "frequency path:" in res.output
+    assert "G1: time path" in res.output and "frequency path" in res.output and "d: d3 = 665, d5 = 669" in res.output
     with xr.open_dataset(tmp_path / "simulate.nc", engine="h5netcdf") as ds:
-        assert ds["acc"].dims == ("point", "t") and ds.sizes["t"] == 1025 and ds["G"].shape == (2,)
+        assert ds["y"].dims == ("g", "t") and ds.sizes["t"] == 1025 and ds["G"].shape == (2,)
+        assert list(ds["g"].values) == ["G1", "G2"] and ds["inputs"].shape == (4, 1025)
 
 
 def test_propagate_reports_mean_variance_and_cost(tiny):
     res = runner.invoke(app, ["propagate", str(tiny), "--samples", "3"])
     assert res.exit_code == 0, res.output
-    assert "G1: mean" in res.output and "D = " in res.output and "bias^2" in res.output
+    assert "G1 [m/s^2]: mean" in res.output and "D = " in res.output and "bias^2" in res.output
 
 
 def test_optimize_and_robustness(tiny):
     res = runner.invoke(app, ["optimize", str(tiny)])
     assert res.exit_code == 0, res.output
-    assert "d_opt = (" in res.output
+    assert "d_opt: d3 = " in res.output
     res = runner.invoke(app, ["robustness", str(tiny)])
     assert res.exit_code == 0, res.output
     assert "robustness to the uncertainty level" in res.output
@@ -114,9 +122,11 @@ def test_optimize_and_robustness(tiny):
 @pytest.mark.parametrize(
     ("args", "expected"),
     [
-        (["study", "missing.toml"], "`path` must be an existing study file"),
+        (["study", "missing.toml"], "`path` must be an existing case file"),
         (["study", "--executor", "threads"], "`execution.executor`"),
-        (["propagate", "--design", "5000", "300"], "`d`"),
+        (["propagate", "--design", "5000,300"], "`d`"),
+        (["propagate", "--design", "5000,a"], "`--design` must be numbers"),
+        (["propagate", "--design", "500"], "`d`"),
         (["propagate", "--solver", "exact"], "`solver` must be 'frequency' or 'nonlinear'"),
     ],
 )
@@ -130,9 +140,11 @@ def test_bad_input_is_one_message_and_exit_code_2(args, expected, tiny):
 
 def test_bad_study_file_lists_every_problem(tmp_path):
     p = tmp_path / "bad.toml"
-    p.write_text("[design]\nd_init = [-1.0, 318.0]\ncolour = 1\n[budget]\nmap_grid = 1\n", "utf-8")
+    p.write_text("[[design.variables]]\nname = 'c'\ninit = -1.0\nlower = 0.0\nupper = 1.0\ncolour = 1\n"
+                 "targets = [{ element = 'x', quantity = 'damping' }]\n[[performance]]\nname = 'g'\nbody = 'b'\n"
+                 "[budget]\nmap_grid = 1\n", "utf-8")
     res = runner.invoke(app, ["study", str(p), "--out", str(tmp_path / "out")])
     assert res.exit_code == 2
-    for place in ("design.d_init[0]", "design.colour", "budget.map_grid"):
+    for place in ("design.variables[0]", "design.variables[0].colour", "budget.map_grid"):
         assert place in res.output
     assert not (tmp_path / "out").exists()  # refused before anything runs

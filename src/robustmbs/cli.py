@@ -32,7 +32,7 @@ app = typer.Typer(
     rich_markup_mode=None,
 )
 _err = Console(stderr=True)
-_out = Console()
+_out = Console(markup=False, highlight=False)  # results hold units such as "[m/s^2]", not markup
 
 StudyFile = Annotated[Path | None, typer.Argument(help="Case file (TOML); default: the embedded reference study.")]
 OutDir = Annotated[Path, typer.Option("--out", "-o", help="Results directory.")]
