@@ -21,8 +21,6 @@ def test_tiny_copy_validates_and_keeps_the_model():
     assert _warmup._tiny(build_case(cfg)) == (data, speed)
 
 
-@pytest.mark.xfail(strict=True, reason="_warmup._tiny still reads the old `road` section: the case file's "
-                   "[time] fade_in and [excitation] speed are not seen (reported to the lead)")
 def test_tiny_copy_follows_the_case_file_time_and_speed():
     cfg = default_config().with_changes("time", fade_in=2.0).with_changes("excitation", speed=14.0)
     data, speed = _warmup._tiny(cfg)

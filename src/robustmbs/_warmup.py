@@ -128,15 +128,19 @@ def _tiny(config: Any) -> tuple[dict[str, Any], float | None]:
     budget.update({k: v for k, v in _TINY_BUDGET.items() if k in budget})
     execution = data.get("execution", {})
     execution.update({"executor": "serial", "workers": None, "scheduler": None})
-    road = data.get("road", {})
-    if "time_duration" in budget and isinstance(road, Mapping):
-        # the shortest record the road's checks accept: the fade-in inside the transient, and
-        # a few seconds beyond it (longer than any wheelbase delay at a road speed)
-        fade = road.get("fade_in")
+    time_cfg = data.get("time", {})
+    if "time_duration" in budget and isinstance(time_cfg, Mapping):
+        # the shortest record the time path's checks accept: the fade-in inside the transient,
+        # and a few seconds beyond it (longer than any wheelbase delay at a road speed)
+        fade = time_cfg.get("fade_in")
         transient = (float(fade) if isinstance(fade, (int, float)) else 1.0) + 0.5
         budget.update({"time_transient": transient, "time_duration": transient + 2.5})
-    # a given speed, so that no job calibrates (both would compile the frequency kernels)
-    speed = road.get("speed") if isinstance(road, Mapping) else None
+    # a given speed, so that no job calibrates (both would compile the frequency kernels); a
+    # PSD excitation has no speed
+    ex = data.get("excitation", {})
+    if not isinstance(ex, Mapping) or ex.get("kind", "iso8608") != "iso8608":
+        return data, None
+    speed = ex.get("speed")
     return data, float(speed) if isinstance(speed, (int, float)) and speed > 0 else 6.0
 
 
