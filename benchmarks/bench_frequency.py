@@ -4,9 +4,10 @@ Prints, in one run:
 
 1. the linearisation's cost per sample (a one-off: each sample is linearised once, at
    d_init, and every design reuses it through the affine damping slopes);
-2. one design x N samples by the present path kept below as the baseline
-   (``baseline_performance``: the PSDs of ``response_psd`` on the former 402-point log grid,
-   then ``weighted_rms``, the trapezoid) and by ``RideComfortProblem.performance_batch``
+2. one design x N samples by the former path kept below as the baseline
+   (``baseline_performance``: the PSDs of ``baseline_psd``, the former study's
+   ``response_psd``, on the former 402-point log grid, then ``weighted_rms``, the trapezoid)
+   and by ``CaseProblem.performance_batch`` on the reference case
    (``robustmbs.solvers.weighted_output_power``), on 1 and 2 threads, their ratio and how
    far apart their G are (the baseline's quadrature error);
 3. the floor of the new path: LAPACK dgeev alone per sample, and the modal form alone
@@ -44,37 +45,65 @@ import numpy as np
 from _common import machine_note
 
 from robustmbs.comfort import weighted_rms
-from robustmbs.solvers import OutputPowerFamily
+from robustmbs.solvers import OutputPowerFamily, transfer_functions, transfer_functions_rank_update
 from robustmbs.solvers import _power as power_module
 from robustmbs.solvers import _power_kernels as kernels
 from robustmbs.solvers._frequency import state_matrix
-from robustmbs.study import calibrate_speed, default_config
-from robustmbs.study._problem import (
-    LinearBank,
-    RideComfortProblem,
-    affine_linear_model,
-    iso_road,
-    response_psd,
-    sample_parameters,
-)
+from robustmbs.study import CaseProblem, calibrate_speed, case_of, default_config, sample_parameters
+from robustmbs.study._case_frequency import CaseBank, linear_arrays, mixing
 
 
-def baseline_grid(cfg, speed: float, n: int | None = None) -> np.ndarray:
+def baseline_grid(case, speed: float, n: int | None = None) -> np.ndarray:
     """The Eq. (7) grid before this work: log-spaced over the comfort band, with the top of the
     road band as a node (the road PSD drops to 0 there)."""
-    lo, hi = cfg.solver.band
-    f = np.geomspace(lo, hi, cfg.solver.n_frequencies if n is None else n)
-    top = iso_road(cfg).frequency_band(speed)[1]
+    lo, hi = case.config.solver.band
+    f = np.geomspace(lo, hi, case.config.solver.n_frequencies if n is None else n)
+    top = case.excitation.road.frequency_band(speed)[1]
     if lo < top < hi:
         f = np.union1d(f, [top, top * (1.0 + 1e-9)])
     return f
 
 
-def baseline_performance(cfg, arrays, d_ref, ds, f, *, speed, road, threads=1, rank_update=False):
+def baseline_psd(case, arrays, d_ref, ds, f, *, speed, threads=1, rank_update=False) -> np.ndarray:
+    """PSDs (n_designs, S, n_g, n_f) [(m/s^2)^2/Hz] by the former study's ``response_psd``: the
+    transfer functions at each design (one eigendecomposition per design and sample), or with
+    ``rank_update`` one per sample and d5 shared by several designs, their d3 values by rank-4
+    updates (slope ``C_0``); then the road's mixing (the rear wheels delayed) and its PSD."""
+    ds = np.atleast_2d(np.asarray(ds, float))
+    dd = ds - np.asarray(d_ref, float)
+    L = mixing(case, f, speed)
+    S_road = case.excitation.road.psd_temporal(f, speed)
+    M, K, B, Dz, D = (arrays[k] for k in ("M", "K", "B", "Dz", "D"))
+    out = np.empty((ds.shape[0], M.shape[0], case.n_g, f.size))
+
+    def psd(H):  # H (S, n_f, n_g, n_u) -> (S, n_g, n_f): the tracks' responses, squared, summed
+        HL = H @ L  # (S, n_f, n_g, n_tracks)
+        return np.moveaxis((HL.real**2 + HL.imag**2).sum(-1), 1, 2) * S_road
+
+    single = np.ones(ds.shape[0], dtype=bool)
+    if rank_update:
+        for d5 in np.unique(ds[:, 1]):
+            js = np.flatnonzero(ds[:, 1] == d5)
+            if js.size < 2:
+                continue
+            single[js] = False
+            a5 = d5 - d_ref[1]
+            H = transfer_functions_rank_update(M, arrays["C"] + a5 * arrays["C_1"], K, B, Dz,
+                                               arrays["Dv"] + a5 * arrays["Dv_1"], D, f, dC=arrays["C_0"],
+                                               dDv=arrays["Dv_0"], scales=dd[js, 0], threads=threads)
+            for k, j in enumerate(js):
+                out[j] = psd(H[:, k])
+    for j in np.flatnonzero(single):
+        C = arrays["C"] + dd[j, 0] * arrays["C_0"] + dd[j, 1] * arrays["C_1"]
+        Dv = arrays["Dv"] + dd[j, 0] * arrays["Dv_0"] + dd[j, 1] * arrays["Dv_1"]
+        out[j] = psd(transfer_functions(M, C, K, B, Dz, Dv, D, f, threads=threads))
+    return out
+
+
+def baseline_performance(case, arrays, d_ref, ds, f, *, speed, threads=1, rank_update=False):
     """G (n_designs, S, 2) by the path before this work: PSD arrays, then the trapezoid."""
-    S = response_psd(arrays, d_ref, ds, f, speed=speed, wheelbase=2.7, road=road, threads=threads,
-                     rank_update=rank_update)
-    return weighted_rms(f, S, kind="Wk", band=cfg.solver.band)
+    S = baseline_psd(case, arrays, d_ref, ds, f, speed=speed, threads=threads, rank_update=rank_update)
+    return weighted_rms(f, S, kind="Wk", band=case.config.solver.band)
 
 
 def best_of(fn, repeat: int = 3) -> float:
@@ -98,18 +127,18 @@ def main() -> None:
     ap.add_argument("--map-samples", type=int, default=500)
     ap.add_argument("--quad-samples", type=int, default=64, help="samples of the convergence table")
     args = ap.parse_args()
-    cfg = default_config()
+    cfg = default_config()  # the embedded reference case: design (d3, d5), slopes C_0 (d3), C_1 (d5)
+    case = case_of(cfg)
     print(machine_note())
     print(f"BLAS threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
-    speed, _ = calibrate_speed(cfg)
-    road = iso_road(cfg)
-    d_init = np.asarray(cfg.design.d_init)
+    speed, _ = calibrate_speed(case)
+    d_init = case.d_init
 
     # 1. the one-off linearisation
-    affine_linear_model(cfg, sample_parameters(cfg, [0], 1.0), d_init)  # warm caches
-    params = sample_parameters(cfg, np.arange(args.linearise), 1.0)
+    linear_arrays(case, *sample_parameters(case, [0], 1.0), d_init, slopes=True)  # warm caches
+    params, mult = sample_parameters(case, np.arange(args.linearise), 1.0)
     t0 = time.perf_counter()
-    arrays, _ = affine_linear_model(cfg, params, d_init)
+    arrays = linear_arrays(case, params, mult, d_init, slopes=True)
     t_lin = time.perf_counter() - t0
     print(f"linearisation (one-off per sample, batch of {args.linearise}): {t_lin:.2f} s, "
           f"{1e3 * t_lin / args.linearise:.1f} ms/sample -> {t_lin / args.linearise * args.samples:.1f} s "
@@ -118,17 +147,16 @@ def main() -> None:
     # 2. one design x N samples
     N = args.samples
     bank_arrays = tiled(arrays, N)
-    bank = LinearBank(bank_arrays, np.ones(N, bool), tuple(d_init))
-    probs = {t: RideComfortProblem(cfg, speed=speed, bank=lambda level: bank, n_samples=N, threads=t)
-             for t in (1, 2)}
-    f_old = baseline_grid(cfg, speed)
+    bank = CaseBank(bank_arrays, np.ones(N, bool), tuple(d_init))
+    probs = {t: CaseProblem(case, speed=speed, bank=lambda level: bank, n_samples=N, threads=t) for t in (1, 2)}
+    f_old = baseline_grid(case, speed)
     d = d_init[None]
-    kw = {"speed": speed, "road": road}
+    kw = {"speed": speed}
     probs[1].performance_batch(d[:, :], 1.0)  # compile / load the kernels
-    t_old = {t: best_of(lambda t=t: baseline_performance(cfg, bank_arrays, d_init, d, f_old, threads=t, **kw), 2)
+    t_old = {t: best_of(lambda t=t: baseline_performance(case, bank_arrays, d_init, d, f_old, threads=t, **kw), 2)
              for t in (1, 2)}
     t_new = {t: best_of(lambda t=t: probs[t].performance_batch(d, 1.0)) for t in (1, 2)}
-    G_old = baseline_performance(cfg, bank_arrays, d_init, d, f_old, threads=2, **kw)
+    G_old = baseline_performance(case, bank_arrays, d_init, d, f_old, threads=2, **kw)
     G_new, _ = probs[2].performance_batch(d, 1.0)
     power_module._MODAL_ROUTE = kernels.ROUTE_DGEEV  # the same path on the former modal route
     try:
@@ -149,7 +177,7 @@ def main() -> None:
           f"trapezoid error, see 6.)")
 
     # 3. the floor: dgeev alone, and the modal form alone by each route
-    M, K, C = bank_arrays["M"][:256], bank_arrays["K"][:256], bank_arrays["C0"][:256]
+    M, K, C = bank_arrays["M"][:256], bank_arrays["K"][:256], bank_arrays["C"][:256]
     A, _ = state_matrix(M, C, K)
     AT = np.ascontiguousarray(np.swapaxes(A, 1, 2))
 
@@ -162,7 +190,7 @@ def main() -> None:
     # the kernels' input: X = M^-1 [K, C, B_k...] (the orders present), rows of P1, P2
     Bb = bank_arrays["B"][:256]
     X = np.linalg.solve(M, np.concatenate([K, C, *(Bb[:, k] for k in range(3) if np.any(Bb[:, k]))], axis=2))
-    Rz, Rv = bank_arrays["Dz"][:256], bank_arrays["Dv0"][:256]
+    Rz, Rv = bank_arrays["Dz"][:256], bank_arrays["Dv"][:256]
 
     def modal(route):
         for s in range(X.shape[0]):
@@ -199,21 +227,25 @@ def main() -> None:
 
     # 4. the cost map, 21 x 21 designs x S samples
     S_map = args.map_samples
-    box = cfg.design.box
-    d3s, d5s = np.linspace(box.lower[0], box.upper[0], 21), np.linspace(box.lower[1], box.upper[1], 21)
+    d3s, d5s = np.linspace(case.lower[0], case.upper[0], 21), np.linspace(case.lower[1], case.upper[1], 21)
     grid = np.stack([g.ravel() for g in np.meshgrid(d3s, d5s, indexing="ij")], -1)
     sub = tiled(arrays, S_map)
     col = grid[grid[:, 1] == d5s[0]]
     S_col = min(S_map, 64)
-    t_col = best_of(lambda: baseline_performance(cfg, tiled(arrays, S_col), d_init, col, f_old, threads=2,
+    # compile / load the rank-update kernels first (their first call is seconds of compilation)
+    baseline_performance(case, tiled(arrays, 1), d_init, col[:2], f_old, threads=2, rank_update=True, **kw)
+    t_col = best_of(lambda: baseline_performance(case, tiled(arrays, S_col), d_init, col, f_old, threads=2,
                                                  rank_update=True, **kw), 1)
     t_map_old = t_col * 21 * S_map / S_col
-    bank_map = LinearBank(sub, np.ones(S_map, bool), tuple(d_init))
-    pm = RideComfortProblem(cfg, speed=speed, bank=lambda level: bank_map, n_samples=S_map, threads=2)
+    bank_map = CaseBank(sub, np.ones(S_map, bool), tuple(d_init))
+    pm = CaseProblem(case, speed=speed, bank=lambda level: bank_map, n_samples=S_map, threads=2)
+    one = CaseBank(tiled(arrays, 1), np.ones(1, bool), tuple(d_init))  # compile / load the family's kernels
+    CaseProblem(case, speed=speed, bank=lambda level: one, n_samples=1).performance_batch(col[:2], 1.0,
+                                                                                          rank_update=True)
     t0, c0 = time.perf_counter(), time.process_time()
     G_map, _ = pm.performance_batch(grid, 1.0, rank_update=True)
     t_map_new, c_map_new = time.perf_counter() - t0, time.process_time() - c0
-    G_chk = baseline_performance(cfg, tiled(arrays, S_col), d_init, col, f_old, threads=2, rank_update=True, **kw)
+    G_chk = baseline_performance(case, tiled(arrays, S_col), d_init, col, f_old, threads=2, rank_update=True, **kw)
     print(f"\ncost map 21 x 21 designs x {S_map} samples, 2 threads:")
     print(f"  baseline (PSDs, rank-4 updates): {t_map_old:.0f} s (extrapolated from one d5 column x {S_col} "
           f"samples, {t_col:.2f} s)")
@@ -227,12 +259,13 @@ def main() -> None:
     fam_S = min(S_map, 256)
     fa = tiled(arrays, fam_S)
     dd5 = 669.0 - d_init[1]
-    fam_args = (fa["M"], fa["C0"] + dd5 * fa["C5"], fa["K"], fa["B"], fa["Dz"], fa["Dv0"] + dd5 * fa["Dv5"],
-                fa["D"], pm.f, pm.weights, pm.mixing)
+    (_, pm_weights), = pm.groups  # G1, G2 share one weight (Wk, the road's PSD, the rule)
+    fam_args = (fa["M"], fa["C"] + dd5 * fa["C_1"], fa["K"], fa["B"], fa["Dz"], fa["Dv"] + dd5 * fa["Dv_1"],
+                fa["D"], pm.f, pm_weights, pm.mixing)
     scales = np.linspace(200.0, 4000.0, 21) - d_init[0]
     for thr in (1, 2):
-        t_build = best_of(lambda thr=thr: OutputPowerFamily(*fam_args, dC=fa["C3"], dDv=fa["Dv3"], threads=thr), 2)
-        fam = OutputPowerFamily(*fam_args, dC=fa["C3"], dDv=fa["Dv3"], threads=thr)
+        t_build = best_of(lambda thr=thr: OutputPowerFamily(*fam_args, dC=fa["C_0"], dDv=fa["Dv_0"], threads=thr), 2)
+        fam = OutputPowerFamily(*fam_args, dC=fa["C_0"], dDv=fa["Dv_0"], threads=thr)
         t_scale = best_of(lambda fam=fam: fam.power(scales)) / scales.size
         print(f"  family at d5 = 669, {fam_S} samples, {thr} thread(s): build {1e3 * t_build / fam_S:.2f} ms/sample, "
               f"each further d3 {1e6 * t_scale / fam_S:.1f} us/sample "
@@ -243,11 +276,11 @@ def main() -> None:
     # 6. Eq. (7) against the number of nodes at the corners of the box and d_init
     corners = np.array([d_init, [200.0, 100.0], [200.0, 2000.0], [4000.0, 100.0], [4000.0, 2000.0]])
     qa = tiled(arrays, min(args.quad_samples, args.linearise))
-    qbank = LinearBank(qa, np.ones(qa["M"].shape[0], bool), tuple(d_init))
+    qbank = CaseBank(qa, np.ones(qa["M"].shape[0], bool), tuple(d_init))
 
     def G_new_rule(nodes: int) -> np.ndarray:
-        p = RideComfortProblem(cfg.with_changes("solver", n_frequencies=nodes), speed=speed,
-                               bank=lambda level: qbank, n_samples=qbank.n_samples, threads=2)
+        p = CaseProblem(case_of(cfg.with_changes("solver", n_frequencies=nodes)), speed=speed,
+                        bank=lambda level: qbank, n_samples=qbank.n_samples, threads=2)
         return p.performance_batch(corners, 1.0)[0]
 
     ref = G_new_rule(12800)
@@ -255,8 +288,8 @@ def main() -> None:
           f"against 12 800 Gauss-Legendre nodes")
     print("  nodes   trapezoid on the log grid   Gauss-Legendre in ln f (8 per panel, road band)")
     for nodes in (160, 240, 320, 352, 384, 400, 480, 640, 800, 1600):
-        fo = baseline_grid(cfg, speed, nodes)
-        e_old = np.max(np.abs(baseline_performance(cfg, qa, d_init, corners, fo, threads=2, **kw) / ref - 1))
+        fo = baseline_grid(case, speed, nodes)
+        e_old = np.max(np.abs(baseline_performance(case, qa, d_init, corners, fo, threads=2, **kw) / ref - 1))
         e_new = np.max(np.abs(G_new_rule(nodes) / ref - 1))
         print(f"  {nodes:5d}   {e_old:.1e}                     {e_new:.1e}")
 
