@@ -1,12 +1,13 @@
 """Linearisation of the Monte Carlo samples: the numpy finite differences against the
 compiled ones (issue 5), per sample, on batches of the reference vehicle.
 
-Prints, for batches of 64 and 256 samples of the study's uncertain vehicle (its default
-study file, level 1), the time per sample of ``static_equilibrium`` and ``linearize`` by the
+Prints, for batches of 64 and 256 samples of the study's uncertain vehicle (the embedded
+reference case, level 1), the time per sample of ``static_equilibrium`` and ``linearize`` by the
 numpy path (``kernel="numpy"``, the oracle) and by the compiled one (``kernel="numba"``,
 the default), side by side with their ratio; the velocity columns alone
-(``velocity_only=True``); the study's ``affine_linear_model`` before (numpy, force-difference
-slopes) and now (compiled, closed-form slopes); and the largest difference
+(``velocity_only=True``); the study's linearisation with slopes (``linear_arrays``, formerly
+``affine_linear_model``) before (numpy, force-difference slopes) and now (compiled,
+closed-form slopes); and the largest difference
 of M, K, C, B between the two paths, each from its own equilibrium, relative to the largest
 entry.
 
@@ -37,15 +38,9 @@ from _common import machine_note
 
 from robustmbs import multibody as mb
 from robustmbs.multibody import damping_derivatives
-from robustmbs.study import default_config
-from robustmbs.study._problem import (
-    POINTS,
-    _zero_inputs,
-    affine_linear_model,
-    apply_design,
-    build_vehicle,
-    sample_parameters,
-)
+from robustmbs.study import case_of, default_config, sample_parameters
+from robustmbs.study._case import apply_design
+from robustmbs.study._case_frequency import _zero_inputs, linear_arrays
 
 #: Step [N s/m] of the baseline's force differences (any value: the forces are linear in d).
 SLOPE_STEP = 1000.0
@@ -61,32 +56,39 @@ def best_of(fn, repeat: int) -> tuple[float, object]:
     return best, out
 
 
-def closed_form_slopes(veh, bm: mb.BoundModel, base: mb.LinearModel) -> tuple:
-    """``(C3, Dv3), (C5, Dv5)`` as the study's ``_damping_slopes`` returns them, in closed
-    form (``damping_derivatives``)."""
-    groups = {"d3": [(n, 2) for n in veh.suspension_dampers],
-              "d5": [(n, 2) for n in veh.seat_dampers]}
-    pts = {p: veh.observation_points[p] for p in POINTS}
-    der = damping_derivatives(bm, base, groups, points=pts)
-    return tuple((der[j].C, np.stack([der[j].outputs[p][:, 2] for p in POINTS], axis=1))
-                 for j in ("d3", "d5"))
+def _points(case) -> tuple[str, ...]:
+    """The observation points of G1, G2 (the reference case's outputs: vertical accelerations
+    of one point each, so their rows are the points' z rows)."""
+    for o in case.outputs:
+        assert o.kind == "acceleration" and len(o.points) == 1 and tuple(o.direction) == (0.0, 0.0, 1.0), o
+    return tuple(o.points[0][0] for o in case.outputs)
 
 
-def velocity_slopes(cfg, asm, params: mb.Parameters, d_ref: np.ndarray, eq: mb.Equilibrium,
+def closed_form_slopes(case, bm: mb.BoundModel, base: mb.LinearModel) -> tuple:
+    """``(C_0, Dv_0), (C_1, Dv_1)`` (d3, d5) as the study's ``linear_arrays`` forms them, in
+    closed form (``damping_derivatives``; every target of the reference case has factor 1)."""
+    groups = {v.name: v.damping_members[1.0] for v in case.variables}
+    names = _points(case)
+    der = damping_derivatives(bm, base, groups, points={p: case.points[p] for p in names})
+    return tuple((der[v.name].C, np.stack([der[v.name].outputs[p][:, 2] for p in names], axis=1))
+                 for v in case.variables)
+
+
+def velocity_slopes(case, params: mb.Parameters, mult: np.ndarray, d_ref: np.ndarray, eq: mb.Equilibrium,
                     base: mb.LinearModel, h: float = 1000.0) -> tuple:
     """The same by differencing velocity-only linearisations (step 1 m/s) in d3 and d5."""
-    pts = build_vehicle(cfg)[0].observation_points
+    asm, names = case.asm, _points(case)
     lins = []
     for j in (None, 0, 1):
         dj = d_ref.copy()
         if j is not None:
             dj[j] += h
         pj = params.copy()
-        apply_design(cfg, pj, dj)
+        apply_design(case, pj, dj, mult)
         bm = asm.bind(pj, inputs=_zero_inputs(asm), validate=False)
-        lins.append(mb.linearize(bm, equilibrium=eq, points=pts, basis=base.basis,
+        lins.append(mb.linearize(bm, equilibrium=eq, points=case.points, basis=base.basis,
                                  velocity_only=True, eps=1.0))
-    Dv = [np.stack([lm.outputs[p][1][:, 2] for p in POINTS], axis=1) for lm in lins]
+    Dv = [np.stack([lm.outputs[p][1][:, 2] for p in names], axis=1) for lm in lins]
     return tuple(((lins[1 + j].C - lins[0].C) / h, (Dv[1 + j] - Dv[0]) / h) for j in range(2))
 
 
@@ -100,10 +102,10 @@ def _generalized_forces(bm: mb.BoundModel, st: mb.State, kin, t: float) -> np.nd
     return np.concatenate([F[:, :nd], Tb], axis=-1).reshape(bm.n_samples, 6 * nd)
 
 
-def force_difference_slopes(config, params: mb.Parameters, d_ref: np.ndarray, eq: mb.Equilibrium,
-                            base: mb.LinearModel, points) -> tuple:
-    """The study's damping slopes before the closed form (its copy, the baseline): ``(C3, Dv3),
-    (C5, Dv5)`` from force evaluations alone.
+def force_difference_slopes(case, params: mb.Parameters, mult: np.ndarray, d_ref: np.ndarray,
+                            eq: mb.Equilibrium, base: mb.LinearModel) -> tuple:
+    """The study's damping slopes before the closed form (its copy, the baseline): ``(C_0, Dv_0),
+    (C_1, Dv_1)`` (d3, d5) from force evaluations alone.
 
     Notes
     -----
@@ -120,7 +122,7 @@ def force_difference_slopes(config, params: mb.Parameters, d_ref: np.ndarray, eq
     accelerations that differencing two more linearisations costs by ``3 n_f`` evaluations
     of the forces.
     """
-    _, asm = build_vehicle(config)
+    asm, names, points = case.asm, _points(case), case.points
     N = base.basis
     S, nf = N.shape[0], N.shape[-1]
     t = eq.t
@@ -130,7 +132,7 @@ def force_difference_slopes(config, params: mb.Parameters, d_ref: np.ndarray, eq
         if j is not None:
             dj[j] += SLOPE_STEP
         pj = params.copy()  # a bound model reads its parameters' arrays, not a copy of them
-        apply_design(config, pj, dj)
+        apply_design(case, pj, dj, mult)
         bms.append(asm.bind(pj, inputs=_zero_inputs(asm)))
     drive = tuple(x[0] for x in bms[0].drive(np.array([t])))
     kin = bms[0].kinematics(*drive)
@@ -138,7 +140,7 @@ def force_difference_slopes(config, params: mb.Parameters, d_ref: np.ndarray, eq
     st = eq.state.copy()
     zero = np.zeros_like(st.v)
     pts = []
-    for name in POINTS:
+    for name in names:
         body, P = points[name]
         k = asm.body_index(body)
         s_loc = np.zeros((S, 1, 3)) if P is None else asm._local_point(
@@ -146,7 +148,7 @@ def force_difference_slopes(config, params: mb.Parameters, d_ref: np.ndarray, eq
         pts.append((np.array([k]), s_loc))
     st.v, st.w = zero, zero.copy()
     y0 = [bms[0].point_kinematics(st, kin, (zero, zero), b, s_)[2][:, 0, 2] for b, s_ in pts]
-    JPN = np.empty((S, len(POINTS), nf))
+    JPN = np.empty((S, len(names), nf))
     for k in range(nf):  # J_P N: point kinematics are linear in the accelerations
         col = N[:, :, k].reshape(S, nd, 6)
         for o, (b, s_) in enumerate(pts):
@@ -169,7 +171,7 @@ def force_difference_slopes(config, params: mb.Parameters, d_ref: np.ndarray, eq
 def _slope_diff(a: tuple, b: tuple) -> str:
     """Largest difference of each slope relative to the largest entry of the present one."""
     out = []
-    for j, key in enumerate(("3", "5")):
+    for j, key in enumerate(("_0", "_1")):
         for m, name in enumerate(("C", "Dv")):
             ref = np.max(np.abs(a[j][m]))
             diff = np.max(np.abs(a[j][m] - b[j][m]))
@@ -184,18 +186,18 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1, help="threads of the compiled path")
     ap.add_argument("--repeat", type=int, default=3, help="repeats of the compiled path (best of)")
     args = ap.parse_args()
-    cfg = default_config()
-    veh, asm = build_vehicle(cfg)
-    d_init = np.asarray(cfg.design.d_init)
-    pts = veh.observation_points
+    case = case_of(default_config())  # the embedded reference case: design variables (d3, d5)
+    asm = case.asm
+    d_init = case.d_init
+    pts = case.points
     print(machine_note())
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}, "
           f"compiled path on {args.threads} thread(s), numpy path best of 1, compiled best of "
           f"{args.repeat}")
 
     def bound(S: int) -> mb.BoundModel:
-        params = sample_parameters(cfg, np.arange(S), 1.0)
-        apply_design(cfg, params, d_init)
+        params, mult = sample_parameters(case, np.arange(S), 1.0)
+        apply_design(case, params, d_init, mult)
         return asm.bind(params, inputs=_zero_inputs(asm))
 
     t0 = time.perf_counter()
@@ -216,14 +218,14 @@ def main() -> None:
         t_vel_k, _ = best_of(lambda bm=bm, eq=eq_k, N=lin_k.basis: mb.linearize(
             bm, equilibrium=eq, points=pts, basis=N, velocity_only=True, threads=args.threads),
             args.repeat)
-        params = sample_parameters(cfg, np.arange(S), 1.0)
-        t_aff, _ = best_of(lambda p=params: affine_linear_model(cfg, p, d_init), args.repeat)
-        apply_design(cfg, params, d_init)
-        t_sl_old, sl_old = best_of(lambda p=params, eq=eq_k, b=lin_k: force_difference_slopes(
-            cfg, p, d_init, eq, b, pts), args.repeat)
-        t_sl_vel, sl_vel = best_of(lambda p=params, eq=eq_k, b=lin_k: velocity_slopes(
-            cfg, asm, p, d_init, eq, b), args.repeat)
-        t_sl_cf, sl_cf = best_of(lambda bm=bm, b=lin_k: closed_form_slopes(veh, bm, b),
+        params, mult = sample_parameters(case, np.arange(S), 1.0)
+        t_aff, _ = best_of(lambda p=params, m=mult: linear_arrays(case, p, m, d_init, slopes=True), args.repeat)
+        apply_design(case, params, d_init, mult)
+        t_sl_old, sl_old = best_of(lambda p=params, m=mult, eq=eq_k, b=lin_k: force_difference_slopes(
+            case, p, m, d_init, eq, b), args.repeat)
+        t_sl_vel, sl_vel = best_of(lambda p=params, m=mult, eq=eq_k, b=lin_k: velocity_slopes(
+            case, p, m, d_init, eq, b), args.repeat)
+        t_sl_cf, sl_cf = best_of(lambda bm=bm, b=lin_k: closed_form_slopes(case, bm, b),
                                  args.repeat)
 
         def row(name: str, tn: float, tk: float, S: int = S) -> None:
@@ -234,7 +236,7 @@ def main() -> None:
         row("linearize", t_lin_n, t_lin_k)
         row("both", t_eq_n + t_lin_n, t_eq_k + t_lin_k)
         row("linearize(velocity_only=True)", t_vel_n, t_vel_k)
-        row("affine_linear_model (study) *", t_eq_n + t_lin_n + t_sl_old, t_aff)
+        row("linear_arrays, slopes (study) *", t_eq_n + t_lin_n + t_sl_old, t_aff)
         print(f"    * before: numpy 'both' + the force-difference slopes ({1e3 * t_sl_old / S:.2f} ms/sample); "
               "now: compiled + the closed form")
         diffs = []
