@@ -630,8 +630,9 @@ def parameter_space(case: Case, level: float | None = None) -> ParameterSpace:
     The germs are laid out as the laws of ``[uncertainty]`` (bodies, elements, joints, in
     their tables' order and the model's order within a pattern), then one germ per random
     design variable (``xd_<name>``, a Gamma multiplier of mean 1); the layout does not depend
-    on the level (common random numbers across levels).
+    on the level (common random numbers across levels). ``case`` may be a Case or its config.
     """
+    case = as_case(case)
     random: dict[str, Any] = {w[1]: w[3] for w in case._laws}
     for v in case.variables:
         if v.cov > 0:
@@ -652,6 +653,7 @@ def sample_parameters(case: Case, indices: Sequence[int] | np.ndarray, level: fl
     multipliers : ndarray, shape (repeat * n, n_d)
         ``X^d / d`` per sample (1 for a deterministic design variable).
     """
+    case = as_case(case)
     idx = np.asarray(indices)
     space = parameter_space(case, level)
     x = space.sample(case.config.seed, idx)

@@ -23,7 +23,6 @@ import functools
 import json
 import math
 import platform
-import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,9 +35,11 @@ import xarray as xr
 
 import robustmbs
 from robustmbs import design as rd
+from robustmbs._files import OutputFolder
 from robustmbs.comfort import periodogram, weighting
 from robustmbs.errors import InputError
-from robustmbs.stochastic import make_executor, run_monte_carlo
+from robustmbs.stochastic import check_memory, estimate_memory, make_executor, run_monte_carlo
+from robustmbs.stochastic._store import BlockStore
 from robustmbs.study._case import Case, as_case, build_case
 from robustmbs.study._case_config import CaseConfig
 from robustmbs.study._case_frequency import CaseBank, CaseLinearisation, CaseProblem, field_names
@@ -141,13 +142,17 @@ class _Stage:
         self.timings[self.name] = self.timings.get(self.name, 0.0) + time.perf_counter() - self.t0
 
 
-def _extras(out: Path) -> None:
-    """The figures and the report of a results directory (matplotlib is imported here only)."""
+def _extras(folder: OutputFolder) -> None:
+    """The figures and the report of the results (matplotlib is imported here only), recorded in
+    the folder's manifest as files this run wrote."""
     from robustmbs.study._figures import make_figures
     from robustmbs.study._report import write_report
 
-    make_figures(out)
-    write_report(out)
+    files = make_figures(folder.path)
+    for paths in files.values():
+        for path in paths:
+            folder.record(Path(path).relative_to(folder.path))
+    folder.record(Path(write_report(folder.path)).relative_to(folder.path))
 
 
 #: Most designs of a full-factorial cost map with three or more variables.
@@ -224,6 +229,7 @@ class CaseSession:
                                                sort_keys=True, default=str),
                             "seed": cfg.seed}
         self.n_samples = n_samples
+        self.recomputed: list[str] = []
         self._banks: dict[float, CaseBank] = {}
 
     def block_size(self, n: int) -> int:
@@ -246,15 +252,59 @@ class CaseSession:
                 block_size=bs, executor=self.executor,
                 store=None if self.samples_dir is None else self.samples_dir / f"linear_level{lv:g}",
                 resume=True, progress=self.progress,
-                metadata={**self.common_meta, "stage": "linearisation", "level": lv, "d_ref": list(d_ref),
-                          "block_size": bs},
+                metadata={**self.common_meta, "stage": "linearisation", "level": lv, "d_ref": list(d_ref)},
             )
+            self.recomputed += list(res.recomputed)
+            if not np.any(res.status == 0):
+                raise InputError(_all_failed(f"the linearisation at level {lv:g}", res))
             arrays = {k: np.asarray(res.outputs[k].values) for k in field_names(case)}
             self._banks[lv] = CaseBank(arrays, res.status == 0, d_ref, np.arange(n))
         return self._banks[lv]
 
     def close(self) -> None:
         self.executor.close()
+
+
+def _all_failed(stage: str, res: Any) -> str:
+    """The message of a stage whose every sample failed: the count and the first reasons."""
+    msgs = [m for m in res.messages if m][:3]
+    return (f"all {res.status.size} samples of {stage} failed; the first reasons: " + " | ".join(msgs)
+            + " (the stored samples are kept: fix the case and run again; `--resume` reuses what is valid)")
+
+
+#: The Monte Carlo stores this study writes under OUT/samples (cleared without --resume).
+_STORES = ("linear_level", "time_domain", "propagate_time")
+
+
+def _clear_stores(samples: Path) -> list[str]:
+    """Without --resume: delete the block files of this study's stores and nothing else; return
+    the other files found there (a user's), which are left alone."""
+    kept = []
+    for sub in sorted(samples.iterdir()):
+        if sub.is_dir() and not sub.is_symlink() and sub.name.startswith(_STORES):
+            kept += [f"{sub.name}/{n}" for n in BlockStore(sub).clear()]
+        else:
+            kept.append(sub.name)
+    return kept
+
+
+def _check_memory(case: Case, workers: int, block_size: int) -> None:
+    """Refuse, before any work, a request that needs more memory than the machine has."""
+    b = case.config.budget
+    rec = time_record(case.config)
+    n_lin = max(b.map_samples, b.table_samples, b.robustness_samples)
+    nu = len(case.excitation.drivers)
+    # the linearisation bank: about 4 matrices of (2 n_dof)^2 per sample; the map's designs
+    n_dof = case.asm.n_dof
+    check_memory(estimate_memory(n_samples=n_lin, values_per_sample=(4 + 2 * case.n_d) * n_dof**2 + 3 * n_dof * nu,
+                                 block_size=block_size, workers=workers),
+                 what="the linearisation bank")
+    # the time path: each sample's records (the bodies' states, the points, the inputs)
+    channels = 13 * case.asm.n_dynamic + 9 * len(case.points) + nu
+    check_memory(estimate_memory(n_samples=b.time_samples, values_per_sample=2 * case.n_g * rec.n_t // 2,
+                                 block_size=max(1, min(b.block_size, b.time_samples)), workers=workers,
+                                 work_per_sample=2 * rec.n_t * channels * 8),
+                 what=f"the time-domain stage ({b.time_samples} samples of {rec.n_t} steps at 2 designs)")
 
 
 def _grids(case: Case, n_grid: int) -> list[np.ndarray]:
@@ -314,20 +364,21 @@ def run_study(config: CaseConfig | Case, *, out: str | Path = "robustmbs-results
     for name, flag in (("resume", resume), ("report", report)):
         if not isinstance(flag, bool):
             raise InputError(f"`{name}` must be True or False, got {flag!r}")
-    cfg, b = case.config, case.config.budget
-    rec = time_record(cfg)
+    rec = time_record(case.config)
     if rec.transient + 1.0 > rec.duration:
         raise InputError(f"the time path's transient ({rec.transient} s) must leave at least 1 s of its "
                          f"duration ({rec.duration} s): `budget.time_transient` / `time.transient`")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    samples_dir = out / "samples"
-    if not resume and samples_dir.exists():
-        # only the stores this study writes (a user's own files in samples/ stay)
-        for sub in samples_dir.iterdir():
-            if sub.is_dir() and (sub.name.startswith("linear_level") or sub.name == "time_domain"):
-                shutil.rmtree(sub)
-    samples_dir.mkdir(exist_ok=True)
+    with OutputFolder(out) as folder:
+        return _run(case, folder, resume=resume, progress=progress, report=report)
+
+
+def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, report: bool) -> StudyResult:
+    """The stages of :func:`run_study` in a locked output folder."""
+    cfg, b = case.config, case.config.budget
+    rec = time_record(cfg)
+    out = folder.path
+    samples_dir = folder.subfolder("samples")
+    others = [] if resume else _clear_stores(samples_dir)
     prog = progress if progress is not None else _NullStudyProgress()
     timings: dict[str, float] = {}
     t_start = time.perf_counter()
@@ -340,6 +391,11 @@ def run_study(config: CaseConfig | Case, *, out: str | Path = "robustmbs-results
     session = CaseSession(case, samples_dir, progress=prog)
     workers = session.workers
     lines = 2 if method == "nested" else 0
+    try:
+        _check_memory(case, workers, session.block_size(max(b.map_samples, b.table_samples)))
+    except InputError:
+        session.close()
+        raise
 
     def problem(n: int, lines: int = 0) -> CaseProblem:
         return CaseProblem(case, speed=speed, bank=session.bank, n_samples=n, threads=workers, lines=lines,
@@ -376,8 +432,11 @@ def run_study(config: CaseConfig | Case, *, out: str | Path = "robustmbs-results
                 store=samples_dir / "time_domain", resume=True, progress=prog,
                 metadata={**session.common_meta, "stage": "time_domain", "level": level,
                           "designs": [d_init.tolist(), d_opt.tolist()], "speed": speed, "record": rec.__dict__,
-                          "method": time_method(cfg), "block_size": bs},
+                          "method": time_method(cfg)},
             )
+            session.recomputed += list(tres.recomputed)
+            if not np.any(tres.status == 0):
+                raise InputError(_all_failed("the time-domain verification", tres))
             G_time = np.asarray(tres.outputs["G"].values) * scale  # (n, 2 designs, n_g), scaled
             ok_time = tres.status == 0
             ct_init = rd.robust_cost(G_time[:, 0], target, ok=ok_time)
@@ -443,6 +502,8 @@ def run_study(config: CaseConfig | Case, *, out: str | Path = "robustmbs-results
                    "frequency_points": int(p_map.f.size), "executor": cfg.execution.executor, "workers": workers},
         "seed": cfg.seed,
         "timings_s": timings,
+        "store": {"recomputed_blocks": session.recomputed, "other_files_in_samples": others,
+                  "note": "blocks found damaged on resume were recomputed, never trusted"},
         "robustness": {
             "levels": np.asarray(rob.levels).tolist(), "reference_level": rob.reference_level,
             "d_opt": np.asarray(rob.d_opt).tolist(), "D_opt": np.asarray(rob.D_opt).tolist(),
@@ -461,9 +522,9 @@ def run_study(config: CaseConfig | Case, *, out: str | Path = "robustmbs-results
     summary = _jsonable(summary)
     ds = _dataset(case, summary, excitation, acc_f, psd_time, psd_freq_mean, cmap, G_tab / scale,
                   G_time / scale, ok_time, conv_init, conv_opt, rob)
-    _write(out, summary, ds)
+    _write(folder, summary, ds)
     if report:
-        _extras(out)
+        _extras(folder)
     return StudyResult(out=out, summary=summary, dataset=ds, design=opt, cost_map=cmap, robustness=rob,
                        timings_s=timings)
 
@@ -598,15 +659,12 @@ def table_rows(summary: dict) -> list[list[str]]:
 _HEAD = ["quantity", "initial (frequency)", "optimal (frequency)", "initial (time)", "optimal (time)"]
 
 
-def _write(out: Path, summary: dict, ds: xr.Dataset) -> None:
-    def replace(path: Path, write: Any) -> None:
-        tmp = path.with_name(path.name + ".part")
-        write(tmp)
-        tmp.replace(path)
-
-    replace(out / "summary.json",
-            lambda p: p.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", "utf-8"))
-    replace(out / "study.nc", lambda p: ds.to_netcdf(p, engine="h5netcdf"))
+def _write(folder: OutputFolder, summary: dict, ds: xr.Dataset) -> None:
+    """summary.json, study.nc and the tables, each written atomically (a failure leaves the
+    previous file) and recorded in the folder's manifest."""
+    folder.write_text("summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    with folder.atomic_path("study.nc") as tmp:
+        ds.to_netcdf(tmp, engine="h5netcdf")
     s = summary
     names = ", ".join(f"{n} = {v:.4g}" for n, v in zip(s["design_names"], s["d_opt"], strict=True))
     md = [
@@ -616,7 +674,7 @@ def _write(out: Path, summary: dict, ds: xr.Dataset) -> None:
         "| " + " | ".join(_HEAD) + " |", "|" + "---|" * len(_HEAD),
         *("| " + " | ".join(r) + " |" for r in table_rows(s)), "",
     ]
-    replace(out / "table1.md", lambda p: p.write_text("\n".join(md), "utf-8"))
+    folder.write_text("table1.md", "\n".join(md))
 
     def write_csv(p: Path) -> None:
         with open(p, "w", newline="", encoding="utf-8") as fh:
@@ -638,4 +696,5 @@ def _write(out: Path, summary: dict, ds: xr.Dataset) -> None:
                     row += ["", ""] if i is None else [paper["init"][key][i], paper["opt"][key][i]]
                 w.writerow(row)
 
-    replace(out / "table1.csv", write_csv)
+    with folder.atomic_path("table1.csv") as tmp:
+        write_csv(tmp)
