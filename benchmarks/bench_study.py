@@ -1,9 +1,10 @@
 """The whole study's wall time by stage, against the issue's goal of 60 s on 2 cores.
 
-Runs ``robustmbs study`` (through :func:`robustmbs.study.run_study`, no figures) with the
-default budget, or with ``--full`` the paper-scale one (21 x 21 map x 500 samples, the
-optimisation, Table 1 with 2000 samples, time-domain verification), and prints the total, the
-breakdown by stage (``summary.json``'s ``timings_s``) and the ratio to the 60 s goal.
+Runs ``robustmbs study`` (through :func:`robustmbs.study.run_study`, no figures) on the
+embedded reference case (``robustmbs/study/reference_study.toml``) with its default budget,
+or with ``--full`` the paper-scale one (21 x 21 map x 500 samples, the optimisation, Table 1
+with 2000 samples, time-domain verification), and prints the total, the breakdown by stage
+(``summary.json``'s ``timings_s``) and the ratio to the 60 s goal.
 
     .venv/bin/python benchmarks/bench_study.py [--full] [--workers 2] [--out DIR]
 """
@@ -18,8 +19,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one BLAS thread per proces
 
 from _common import machine_note
 
-from robustmbs.study import FULL_BUDGET, default_config, run_study
-from robustmbs.study._config import validate_config
+from robustmbs.study import FULL_BUDGET, default_config, run_study, validate_config
 
 GOAL_S = 60.0
 
@@ -53,8 +53,8 @@ def main() -> None:
     print(f"  {'without robustness':14s} {core:7.1f} s  = {core / GOAL_S:.2f} x the {GOAL_S:.0f} s goal "
           "(the goal's scope: map, optimisation, Table 1, time-domain verification)")
     s = res.summary
-    print(f"d_opt = ({s['d_opt'][0]:.0f}, {s['d_opt'][1]:.0f}) N s/m; mean G init {s['init']['mean_G']}, "
-          f"opt {s['opt']['mean_G']}")
+    d_opt = ", ".join(f"{n} = {v:.0f}" for n, v in zip(s["design_names"], s["d_opt"], strict=True))
+    print(f"d_opt: {d_opt} N s/m; mean G init {s['init']['mean_G']}, opt {s['opt']['mean_G']}")
 
 
 if __name__ == "__main__":
