@@ -103,6 +103,15 @@ def mixing(case: Case, f: np.ndarray, speed: float | None) -> np.ndarray:
     return L
 
 
+def _rows_of(a: np.ndarray, ks: np.ndarray, axis: int) -> np.ndarray:
+    """The output rows ``ks`` of ``a`` along ``axis``, C-contiguous (numpy's fancy indexing on a
+    later axis may return a strided array, which the compiled kernels would be specialised for
+    anew, slower), and ``a`` itself when ``ks`` is every row in order."""
+    if ks.size == a.shape[axis] and np.array_equal(ks, np.arange(ks.size)):
+        return np.ascontiguousarray(a)
+    return np.ascontiguousarray(np.take(a, ks, axis=axis))
+
+
 def weight_groups(case: Case, f: np.ndarray, qw: np.ndarray, speed: float | None
                   ) -> list[tuple[np.ndarray, np.ndarray]]:
     """``[(output indices, weights (n_f,))]``: the components that share one weight vector."""
@@ -356,8 +365,8 @@ class CaseProblem:
         power = np.empty((M.shape[0], self.case.n_g))
         stable = np.ones(M.shape[0], dtype=bool)
         for ks, w in self.groups:
-            r = weighted_output_power(M, C, K, B, Dz[:, ks], Dv[:, ks], D[:, :, ks], self.f, w, self.mixing,
-                                      threads=self.threads)
+            r = weighted_output_power(M, C, K, B, _rows_of(Dz, ks, 1), _rows_of(Dv, ks, 1), _rows_of(D, ks, 2),
+                                      self.f, w, self.mixing, threads=self.threads)
             power[:, ks] = r.power
             stable &= ~r.unstable
         return power, stable
@@ -393,9 +402,10 @@ class CaseProblem:
         stable = np.ones(S, dtype=bool)
         for gi, (ks, w) in enumerate(self.groups):
             key = (float(level), samples.start, samples.stop, gi)
-            fam = OutputPowerFamily(sub["M"], C, sub["K"], sub["B"], sub["Dz"][:, ks], Dv[:, ks], sub["D"][:, :, ks],
-                                    self.f, w, self.mixing, dC=self._factors.get(key, sub["C_0"]),
-                                    dDv=sub["Dv_0"][:, ks], threads=self.threads)
+            fam = OutputPowerFamily(sub["M"], C, sub["K"], sub["B"], _rows_of(sub["Dz"], ks, 1), _rows_of(Dv, ks, 1),
+                                    _rows_of(sub["D"], ks, 2), self.f, w, self.mixing,
+                                    dC=self._factors.get(key, sub["C_0"]), dDv=_rows_of(sub["Dv_0"], ks, 1),
+                                    threads=self.threads)
             self._factors[key] = fam.factors
             r = fam.power(d0s - d_ref[0])
             power[:, :, ks] = np.swapaxes(r.power, 0, 1)
@@ -564,9 +574,10 @@ class CaseLine:
             dd[:, 1:] = rest - d_ref[1:]
             C, Dv = problem._model_at(arrays, np.arange(S), dd)
             for ks, w in problem.groups:
-                fam = OutputPowerFamily(arrays["M"], C, arrays["K"], arrays["B"], arrays["Dz"][:, ks], Dv[:, ks],
-                                        arrays["D"][:, :, ks], problem.f, w, problem.mixing, dC=arrays["C_0"],
-                                        dDv=arrays["Dv_0"][:, ks], threads=problem.threads)
+                fam = OutputPowerFamily(arrays["M"], C, arrays["K"], arrays["B"], _rows_of(arrays["Dz"], ks, 1),
+                                        _rows_of(Dv, ks, 1), _rows_of(arrays["D"], ks, 2), problem.f, w,
+                                        problem.mixing, dC=arrays["C_0"], dDv=_rows_of(arrays["Dv_0"], ks, 1),
+                                        threads=problem.threads)
                 self._families.append((ks, fam))
         self._d0_ref = d_ref[0]
 
