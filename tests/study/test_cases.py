@@ -247,3 +247,36 @@ def test_bad_cases_get_one_error_listing_every_problem(tmp_path):
     bad.write_bytes(b"\xff\xfe binary")
     with pytest.raises(InputError, match="must be UTF-8 text"):
         load_config(bad)
+
+
+def test_linear_constraints_between_design_variables(tmp_path):
+    # Reference: the unconstrained optimum of the quarter car's (damping, spring rate) lies where
+    # damping + 0.1 spring_rate > 2500 is violated or not; the constrained optimum must satisfy
+    # the constraint (an extreme barrier: inadmissible designs cost +inf) and cost no less than
+    # the unconstrained one.
+    data = quarter_case()
+    data["design"] = {"method": "Nelder-Mead", "variables": [
+        {"name": "damping", "init": 1500.0, "lower": 300.0, "upper": 5000.0,
+         "targets": [{"element": "suspension", "quantity": "damping"}]},
+        {"name": "spring_rate", "init": 22000.0, "lower": 10000.0, "upper": 60000.0,
+         "targets": [{"element": "suspension", "quantity": "stiffness"}]}]}
+    free = run_study(build_case(validate_config(data)), out=tmp_path / "free", report=False).summary
+    d0 = free["d_opt"]
+    # a constraint through the initial design that excludes the free optimum
+    a = 1.0 if d0[0] + 0.1 * d0[1] < 1500.0 + 2200.0 else -1.0
+    bound = a * (1500.0 + 0.1 * 22000.0)
+    data["design"]["constraints"] = [{"coefficients": {"damping": a, "spring_rate": 0.1 * a}, "lower": bound}]
+    case = build_case(validate_config(data))
+    assert not case.admissible([d0])[0] and case.admissible([case.d_init])[0]
+    con = run_study(case, out=tmp_path / "con", report=False).summary
+    value = a * (con["d_opt"][0] + 0.1 * con["d_opt"][1])
+    assert value >= bound - 1e-9 * abs(bound)
+    assert con["opt"]["D"] >= free["opt"]["D"] * (1 - 1e-9)
+    assert con["case"]["constraints"][0]["lower"] == bound
+    bad = dict(data)
+    bad["design"] = {**data["design"], "constraints": [{"coefficients": {"dampin": 1.0}, "upper": 0.0}]}
+    with pytest.raises(InputError, match=r"name design variables \['dampin'\] that do not exist"):
+        validate_config(bad)
+    bad["design"] = {**data["design"], "constraints": [{"coefficients": {"damping": 1.0}, "upper": 0.0}]}
+    with pytest.raises(InputError, match="the initial design must be admissible"):
+        validate_config(bad)

@@ -235,6 +235,22 @@ class Case:
         """g* in the cost's scaled units (``sqrt(weight) * target``)."""
         return np.array([np.sqrt(o.weight) * o.target for o in self.outputs])
 
+    def admissible(self, ds: Any) -> np.ndarray:
+        """Whether each design (n, n_d) satisfies ``[[design.constraints]]`` (the box is the
+        design layer's); shape (n,)."""
+        ds = np.atleast_2d(np.asarray(ds, float))
+        ok = np.ones(ds.shape[0], dtype=bool)
+        for c in self.config.design.constraints:
+            a = np.array([c.coefficients.get(n, 0.0) for n in self.design_names])
+            v = ds @ a
+            # a relative tolerance: a design on the boundary is admissible despite rounding
+            tol = 1e-12 * (np.abs(ds) @ np.abs(a) + 1.0)
+            if c.lower is not None:
+                ok &= v >= c.lower - tol
+            if c.upper is not None:
+                ok &= v <= c.upper + tol
+        return ok
+
     @property
     def scale(self) -> np.ndarray:
         """``sqrt(weight)`` per component: the design layer sees ``G * scale``."""
@@ -256,6 +272,7 @@ class Case:
                  "weighting": o.weighting or "none", "description": o.description}
                 for o in self.outputs
             ],
+            "constraints": [c.model_dump() for c in self.config.design.constraints],
             "inputs": list(self.excitation.inputs),
             "affine_in_design": self.affine,
         }

@@ -41,6 +41,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from robustmbs.comfort import WEIGHTING_PARAMETERS
@@ -310,6 +311,29 @@ class DesignVariableConfig(_Section):
         return self
 
 
+class LinearConstraintConfig(_Section):
+    """A linear constraint between design variables besides the box:
+    ``lower <= sum_k coefficients[name_k] d_k <= upper`` (either bound may be left out)."""
+
+    coefficients: dict[str, float] = Field(min_length=1)
+    lower: float | None = Field(default=None, allow_inf_nan=False)
+    upper: float | None = Field(default=None, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _bounds(self) -> LinearConstraintConfig:
+        if self.lower is None and self.upper is None:
+            raise ValueError("give `lower`, `upper` or both")
+        if self.lower is not None and self.upper is not None and self.lower > self.upper:
+            raise ValueError(f"`lower` = {self.lower:g} must be <= `upper` = {self.upper:g}")
+        if not all(np.isfinite(c) for c in self.coefficients.values()):
+            raise ValueError("`coefficients` must be finite numbers")
+        return self
+
+    def value(self, names: tuple[str, ...], d: Any) -> float:
+        """``sum_k coefficients[name_k] d_k`` at the design ``d`` (n_d,)."""
+        return float(sum(self.coefficients.get(n, 0.0) * float(x) for n, x in zip(names, d, strict=True)))
+
+
 class DesignCaseConfig(_Section):
     """The design problem: the variables (their box is the admissible set C_d) and the optimiser.
 
@@ -319,6 +343,7 @@ class DesignCaseConfig(_Section):
     variables: tuple[DesignVariableConfig, ...] = Field(min_length=1)
     method: Literal["auto", "Nelder-Mead", "Powell", "L-BFGS-B", "nested"] = "auto"
     xtol: Annotated[float, Field(gt=0.0, lt=0.1)] = 1e-3
+    constraints: tuple[LinearConstraintConfig, ...] = ()
 
     @model_validator(mode="after")
     def _names(self) -> DesignCaseConfig:
@@ -329,6 +354,20 @@ class DesignCaseConfig(_Section):
             problems.append(f"design variable names must be distinct, got {dup} more than once")
         if self.method == "nested" and len(names) != 2:
             problems.append(f"`method` = 'nested' needs 2 design variables, got {len(names)}")
+        init = tuple(v.init for v in self.variables)
+        for i, c in enumerate(self.constraints):
+            unknown = sorted(set(c.coefficients) - set(names))
+            if unknown:
+                problems.append(f"constraints[{i}]: `coefficients` name design variables {unknown} that do not "
+                                f"exist; the variables: {names}")
+                continue
+            a = c.value(tuple(names), init)
+            if (c.lower is not None and a < c.lower) or (c.upper is not None and a > c.upper):
+                problems.append(f"constraints[{i}]: the initial design gives {a:g}, outside [{c.lower}, {c.upper}]: "
+                                "the initial design must be admissible")
+        if self.constraints and self.method in ("nested", "L-BFGS-B"):
+            problems.append(f"`method` = {self.method!r} cannot honour `constraints` (they are an extreme "
+                            "barrier: an inadmissible design costs +inf); use 'Nelder-Mead', 'Powell' or 'auto'")
         if problems:
             raise ValueError("; ".join(problems))
         return self

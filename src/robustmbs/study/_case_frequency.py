@@ -454,6 +454,17 @@ class CaseProblem:
         the plain path's to rounding.
         """
         ds = np.atleast_2d(np.asarray(ds, float))
+        if self.case.config.design.constraints:
+            # an inadmissible design (linear constraints) fails in every sample: its cost is
+            # NaN, which the optimiser takes as +inf (an extreme barrier)
+            adm = self.case.admissible(ds)
+            if not adm.all():
+                n = self.bank(level).n_samples
+                G = np.full((ds.shape[0], n, self.case.n_g), np.nan)
+                ok = np.zeros((ds.shape[0], n), dtype=bool)
+                if adm.any():
+                    G[adm], ok[adm] = self.performance_batch(ds[adm], level, rank_update=rank_update)
+                return G, ok
         self.n_evaluations += ds.shape[0]
         if not self.case.affine:
             power, stable, good, n = self._general_power(level, ds)
@@ -498,7 +509,7 @@ class CaseProblem:
         """G (N, n_g) and ok (N,) at one design ``d`` (n_d,); through a kept :meth:`line`
         of its other components when ``lines > 0``."""
         d = np.asarray(d, float)
-        if not self.lines:
+        if not self.lines or not self.case.admissible(d).all():
             G, ok = self.performance_batch(d[None], level)
             return G[0], ok[0]
         key = (float(level), *map(float, d[1:]))

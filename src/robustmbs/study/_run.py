@@ -316,7 +316,7 @@ def _method(case: Case) -> str:
     m = case.config.design.method
     if m != "auto":
         return m
-    return "nested" if case.n_d == 2 and case.affine else "Nelder-Mead"
+    return "nested" if case.n_d == 2 and case.affine and not case.config.design.constraints else "Nelder-Mead"
 
 
 def _stats(c: rd.CostEstimate, solver: str, scale: np.ndarray) -> dict[str, Any]:
