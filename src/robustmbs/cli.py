@@ -205,6 +205,8 @@ def study(
     t = Table(title=f"Table 1, {s['name']}: {speed}d_opt ({_d(s['design_names'], s['d_opt'])})")
     paper = s.get("paper")
     cols = ["", "initial", "optimal", "initial (time)", "optimal (time)"]
+    if "init_mf" in s:
+        cols += ["initial (time, multi-fidelity)", "optimal (time, multi-fidelity)"]
     for col in cols + (["paper init", "paper opt"] if paper else []):
         t.add_column(col)
     n_g = len(s["performance_names"])

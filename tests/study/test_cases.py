@@ -280,3 +280,26 @@ def test_linear_constraints_between_design_variables(tmp_path):
     bad["design"] = {**data["design"], "constraints": [{"coefficients": {"damping": 1.0}, "upper": 0.0}]}
     with pytest.raises(InputError, match="the initial design must be admissible"):
         validate_config(bad)
+
+
+def test_the_time_path_columns_sharpened_by_the_frequency_path(tmp_path):
+    # The multi-fidelity columns are robustmbs.design.multifidelity_cost of the study's own
+    # samples (study.nc): the time path's G with the frequency path's G on the same samples and
+    # on the table's further ones; equal to rounding (1e-12), and labelled in table1.md.
+    import xarray as xr
+
+    data = quarter_case()
+    data["budget"] = {**data["budget"], "time_samples": 6, "table_samples": 40}
+    res = run_study(build_case(validate_config(data)), out=tmp_path / "out", report=False)
+    s = res.summary
+    assert s["init_mf"]["n_samples"] == 6 and s["init_mf"]["n_extra"] == 34
+    with xr.open_dataset(tmp_path / "out" / "study.nc", engine="h5netcdf") as ds:
+        scale = np.array([1.0, 1e-3])  # sqrt of the weights 1, 1e-6
+        target = np.zeros(2)
+        c = rd.multifidelity_cost(ds["G_init_time"].values * scale, ds["G_init"].values[:6] * scale,
+                                  ds["G_init"].values[6:] * scale, target)
+    assert s["init_mf"]["D"] == pytest.approx(float(c.D.value), rel=1e-12)
+    assert s["init_mf"]["D_variance_reduction"] == pytest.approx(float(c.D.variance_reduction), rel=1e-12)
+    np.testing.assert_allclose(s["init_mf"]["mean_G"], np.asarray(c.mean_G.value) / scale, rtol=1e-12)
+    md = (tmp_path / "out" / "table1.md").read_text("utf-8")
+    assert "initial (time, multi-fidelity)" in md and "control variate" in md

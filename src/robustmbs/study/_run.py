@@ -265,6 +265,28 @@ class CaseSession:
         self.executor.close()
 
 
+#: Fewest time-domain samples, valid by both paths, for the multi-fidelity columns (their
+#: leave-one-out coefficients need them: robustmbs.stochastic.multifidelity_mean).
+_MF_MIN_PAIRS = 4
+
+
+def _mf_stats(c: Any, scale: np.ndarray) -> dict[str, Any]:
+    """A multi-fidelity column of the statistics table (the time path with the frequency path as
+    its control variate), G in the components' own units."""
+    m, v, D = c.mean_G, c.var_G, c.D
+    return {
+        "n_samples": int(D.n), "n_extra": int(D.m), "n_failed": int(c.n_failed),
+        "mean_G": (np.asarray(m.value) / scale).tolist(),
+        "mean_G_ci": (np.stack([m.ci_low, m.ci_high], -1) / scale[:, None]).tolist(),
+        "var_G": (np.asarray(v.value) / scale**2).tolist(),
+        "var_G_ci": (np.stack([v.ci_low, v.ci_high], -1) / scale[:, None] ** 2).tolist(),
+        "D": float(D.value), "D_ci": [float(D.ci_low), float(D.ci_high)],
+        "D_variance_reduction": float(D.variance_reduction), "D_n_equivalent": float(D.n_equivalent),
+        "mean_G_variance_reduction": np.asarray(m.variance_reduction, float).tolist(),
+        "solver": "nonlinear with the frequency path as control variate (multi-fidelity)",
+    }
+
+
 def _all_failed(stage: str, res: Any) -> str:
     """The message of a stage whose every sample failed: the count and the first reasons."""
     msgs = [m for m in res.messages if m][:3]
@@ -460,6 +482,17 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
     finally:
         session.close()
 
+    # the time path's statistics sharpened by the frequency path on the same samples (a control
+    # variate: exactly unbiased for the means and D) and on the table's further samples
+    mf: dict[str, Any] = {}
+    pairs = 0
+    if b.time_samples <= b.table_samples:
+        pairs = int(np.sum(ok_time & np.all(np.isfinite(G_tab[:, : b.time_samples]), axis=(0, 2))))
+    if pairs >= _MF_MIN_PAIRS:
+        G_hi = np.where(ok_time[:, None, None], G_time, np.nan)
+        for j, key in enumerate(("init_mf", "opt_mf")):
+            c = rd.multifidelity_cost(G_hi[:, j], G_tab[j, : b.time_samples], G_tab[j, b.time_samples :], target)
+            mf[key] = _mf_stats(c, scale)
     G_freq_same = G_tab[:, : b.time_samples] if b.time_samples <= b.table_samples else None
     agreement = None
     if G_freq_same is not None:
@@ -489,6 +522,7 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
         "opt": _stats(c_opt, "frequency", scale),
         "init_time": _stats(ct_init, "nonlinear", scale),
         "opt_time": _stats(ct_opt, "nonlinear", scale),
+        **mf,
         "time_vs_frequency": agreement,
         "optimisation": {
             "method": opt.method, "success": opt.success, "message": opt.message, "nfev": opt.nfev,
@@ -646,7 +680,7 @@ def table_rows(summary: dict) -> list[list[str]]:
     """The statistics table: mean and variance of each component, D, at both designs by both paths."""
     names = summary["performance_names"]
     units = [p["units"] for p in summary["case"]["performance"]]
-    cols = [summary[c] for c in ("init", "opt", "init_time", "opt_time")]
+    cols = [summary[c] for c in _columns(summary)]
     rows = []
     for i, (n, u) in enumerate(zip(names, units, strict=True)):
         rows.append([f"mean {n} [{u}]", *(_fmt(c["mean_G"][i], c["mean_G_ci"][i]) for c in cols)])
@@ -657,6 +691,13 @@ def table_rows(summary: dict) -> list[list[str]]:
 
 
 _HEAD = ["quantity", "initial (frequency)", "optimal (frequency)", "initial (time)", "optimal (time)"]
+_HEAD_MF = ["initial (time, multi-fidelity)", "optimal (time, multi-fidelity)"]
+
+
+def _columns(summary: dict) -> tuple[str, ...]:
+    """The statistics table's columns: both paths at both designs, and the multi-fidelity ones."""
+    base = ("init", "opt", "init_time", "opt_time")
+    return base + (("init_mf", "opt_mf") if "init_mf" in summary else ())
 
 
 def _write(folder: OutputFolder, summary: dict, ds: xr.Dataset) -> None:
@@ -666,12 +707,17 @@ def _write(folder: OutputFolder, summary: dict, ds: xr.Dataset) -> None:
     with folder.atomic_path("study.nc") as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
     s = summary
+    head = _HEAD + (_HEAD_MF if "init_mf" in s else [])
     names = ", ".join(f"{n} = {v:.4g}" for n, v in zip(s["design_names"], s["d_opt"], strict=True))
     md = [
         f"# Statistics of G at the initial and the optimal design: {s['name']}", "",
         f"d_opt: {names}. Frequency path: {s['init']['n_samples']} samples; time path: "
-        f"{s['init_time']['n_samples']} samples; 95 % confidence intervals in brackets.", "",
-        "| " + " | ".join(_HEAD) + " |", "|" + "---|" * len(_HEAD),
+        f"{s['init_time']['n_samples']} samples; 95 % confidence intervals in brackets."
+        + (" Multi-fidelity: the time path's samples with the frequency path as a control variate, on "
+           f"them and on {s['init_mf']['n_extra']} further frequency-path samples (exactly unbiased for the "
+           f"means and D; D's variance reduced {s['init_mf']['D_variance_reduction']:.3g}x at d_init, "
+           f"{s['opt_mf']['D_variance_reduction']:.3g}x at d_opt)." if "init_mf" in s else ""), "",
+        "| " + " | ".join(head) + " |", "|" + "---|" * len(head),
         *("| " + " | ".join(r) + " |" for r in table_rows(s)), "",
     ]
     folder.write_text("table1.md", "\n".join(md))
@@ -680,15 +726,16 @@ def _write(folder: OutputFolder, summary: dict, ds: xr.Dataset) -> None:
         with open(p, "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             paper = s.get("paper")
-            w.writerow(["quantity", *(f"{c}{x}" for c in ("initial_frequency", "optimal_frequency", "initial_time",
-                                                           "optimal_time") for x in ("", "_lo", "_hi")),
+            labels = ("initial_frequency", "optimal_frequency", "initial_time", "optimal_time",
+                      "initial_time_multifidelity", "optimal_time_multifidelity")[: len(_columns(s))]
+            w.writerow(["quantity", *(f"{c}{x}" for c in labels for x in ("", "_lo", "_hi")),
                         *(["paper_initial", "paper_optimal"] if paper else [])])
             keys = [("mean", "mean_G", i) for i in range(len(s["performance_names"]))] + \
                    [("var", "var_G", i) for i in range(len(s["performance_names"]))] + [("", "D", None)]
             for prefix, key, i in keys:
                 label = "D" if i is None else f"{prefix}_{s['performance_names'][i]}"
                 row = [label]
-                for c in ("init", "opt", "init_time", "opt_time"):
+                for c in _columns(s):
                     v = s[c][key] if i is None else s[c][key][i]
                     ci = s[c][f"{key}_ci"] if i is None else s[c][f"{key}_ci"][i]
                     row += [v, ci[0], ci[1]]
