@@ -35,6 +35,7 @@ robustness_grid = 2
 robustness_samples = 2
 maxfev = 5
 robustness_maxfev = 5
+sensitivity_samples = 0
 
 [execution]
 executor = "serial"

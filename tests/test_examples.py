@@ -37,7 +37,8 @@ def test_example_case_files_build_and_run_a_tiny_study(name, tmp_path):
     from robustmbs.study import build_case, load_config, run_study
 
     tiny = dict(map_grid=2, map_samples=4, table_samples=4, time_samples=2, time_duration=4.0, time_transient=1.0,
-                robustness_levels=(0.0, 1.0), robustness_grid=2, robustness_samples=3, maxfev=8, robustness_maxfev=6)
+                robustness_levels=(0.0, 1.0), robustness_grid=2, robustness_samples=3, maxfev=8, robustness_maxfev=6,
+                sensitivity_samples=8)
     cfg = load_config(EXAMPLES / name, execution={"executor": "serial"}).with_budget(**tiny)
     case = build_case(cfg, EXAMPLES)
     res = run_study(case, out=tmp_path / "out", report=False)

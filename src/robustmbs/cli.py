@@ -332,6 +332,36 @@ def robustness(
     _out.print(t)
 
 
+@app.command()
+def sensitivity(
+    study_file: StudyFile = None,
+    design: DesignOpt = None,
+    samples: Annotated[int, typer.Option(help="Rows N of the pick-freeze design (N (2 + groups) "
+                                         "linearisations).")] = 64,
+    speed: Speed = None,
+) -> None:
+    """Sobol indices (first-order, total, with 95 % intervals) of each performance component and of
+    the robust cost at a design, per group of uncertain inputs (frequency path)."""
+    from robustmbs.study import sensitivity as _sensitivity
+
+    try:
+        case = _case(_config(study_file), study_file)
+        res = _sensitivity(case, _design(design), n=samples, speed=speed)
+    except InputError as err:
+        _fail(err)
+        return
+    d = res.as_dict(case.performance_names)
+    _out.print(f"d: {_d(case.design_names, res.d)}; {res.n} rows ({res.n_failed} failed)")
+    for name, groups in d["indices"].items():
+        t = Table(title=f"Sobol indices of {name}" + (" (the robust cost's integrand)" if name == "D" else ""))
+        for col in ("group", "first-order", "95 % interval", "total", "95 % interval "):
+            t.add_column(col)
+        for g, e in sorted(groups.items(), key=lambda kv: -kv[1]["total"]):
+            t.add_row(g, _g(e["first"]), f"[{_g(e['first_ci'][0])}, {_g(e['first_ci'][1])}]", _g(e["total"]),
+                      f"[{_g(e['total_ci'][0])}, {_g(e['total_ci'][1])}]")
+        _out.print(t)
+
+
 @app.command(name="show")
 def show(out: Annotated[Path, typer.Argument(help="A results directory.")] = Path("robustmbs-results")) -> None:
     """Print the summary of a results directory."""

@@ -40,7 +40,8 @@ from robustmbs.study._case import sample_parameters
 from robustmbs.study._case_frequency import CaseBank, frequency_rule, linear_arrays
 
 TINY = dict(map_grid=3, map_samples=6, table_samples=8, time_samples=2, time_duration=8.0, time_transient=2.0,
-            robustness_levels=(0.0, 1.0), robustness_grid=2, robustness_samples=4, maxfev=12, robustness_maxfev=8)
+            robustness_levels=(0.0, 1.0), robustness_grid=2, robustness_samples=4, maxfev=12, robustness_maxfev=8,
+            sensitivity_samples=8)
 
 
 def quarter_case(**changes) -> dict:
@@ -82,7 +83,8 @@ def test_the_reference_study_gives_the_numbers_of_the_vehicle_specific_path(tmp_
     former vehicle-specific study path gave at the same tiny budget (recorded in
     tests/study/data/reference_tiny.json before that path was removed)."""
     golden = json.loads(GOLDEN.read_text("utf-8"))
-    cfg = default_config().with_budget(**golden["budget"]).with_changes("execution", executor="serial")
+    cfg = default_config().with_budget(**golden["budget"], sensitivity_samples=8).with_changes(
+        "execution", executor="serial")
     s = run_study(cfg, out=tmp_path / "out", report=False).summary
     assert s["V"] == golden["V"]
     assert s["d_init"] == golden["d_init"] and s["d_opt"] == golden["d_opt"]
@@ -303,3 +305,26 @@ def test_the_time_path_columns_sharpened_by_the_frequency_path(tmp_path):
     np.testing.assert_allclose(s["init_mf"]["mean_G"], np.asarray(c.mean_G.value) / scale, rtol=1e-12)
     md = (tmp_path / "out" / "table1.md").read_text("utf-8")
     assert "initial (time, multi-fidelity)" in md and "control variate" in md
+
+
+def test_sobol_indices_of_the_case_and_an_input_that_cannot_matter():
+    # Reference: the unsprung mass's inertia cannot change the quarter car's response (its
+    # prismatic guide locks the rotation), so both its indices are zero exactly (its AB rows
+    # give the very same model as A); the other two groups share the variance: the total
+    # indices are at least the first-order ones within their intervals, and sum to about 1
+    # for this additive-ish model (1 within 0.35 at N = 128).
+    from robustmbs.study import sensitivity
+
+    data = quarter_case()
+    data["uncertainty"]["bodies"]["unsprung"] = {"inertia_dispersion": 0.3}
+    case = build_case(validate_config(data))
+    res = sensitivity(case, n=128, speed=20.0)
+    d = res.as_dict(case.performance_names)
+    assert set(d["indices"]) == {"comfort", "tyre_load", "D"}
+    for comp in ("comfort", "tyre_load", "D"):
+        idx = d["indices"][comp]
+        assert set(idx) == {"sprung", "unsprung", "stiffness_tyre"}
+        assert idx["unsprung"]["first"] == 0.0 and idx["unsprung"]["total"] == 0.0
+        assert idx["sprung"]["total"] + idx["stiffness_tyre"]["total"] == pytest.approx(1.0, abs=0.35)
+    # the comfort of the quarter car is driven by the sprung mass far more than by the tyre
+    assert d["indices"]["comfort"]["sprung"]["total"] > d["indices"]["comfort"]["stiffness_tyre"]["total"]

@@ -36,6 +36,7 @@ robustness_samples = 3
 maxfev = 8
 robustness_maxfev = 6
 block_size = 2
+sensitivity_samples = 8
 
 [execution]
 executor = "serial"

@@ -13,7 +13,8 @@ reference vehicle on an ISO 8608 road (``reference_study.toml``).
   (``summary.json``, ``study.nc``, ``table1.md``/``.csv``, the figures and the report);
 - the pieces, for scripts and the command line: :func:`calibrate_speed`,
   :func:`simulate_design` (one deterministic run), :func:`propagate` (Monte Carlo at one
-  design), :func:`optimize_design`, :func:`robustness_study`, and :class:`CaseProblem`
+  design), :func:`optimize_design`, :func:`robustness_study`, :func:`sensitivity` (Sobol
+  indices per group of uncertain inputs), and :class:`CaseProblem`
   (``performance(d, level)`` for :mod:`robustmbs.design`);
 - from a finished results directory: :func:`make_figures` (the paper's figures and more) and
   :func:`write_report` (a self-contained HTML report), with :data:`PAPER_RESULTS`.
@@ -42,6 +43,7 @@ from robustmbs.study._case_config import (
 from robustmbs.study._case_frequency import CaseProblem
 from robustmbs.study._config import FULL_BUDGET
 from robustmbs.study._run import PAPER, StudyResult, calibrate_speed, run_case, run_study
+from robustmbs.study._sensitivity import Sensitivity, sensitivity
 
 # The figures and the report need matplotlib, which takes about a second to import: they
 # are loaded on first use, so that importing the study (a Monte Carlo worker does) stays cheap.
@@ -81,6 +83,7 @@ __all__ = [
     "FigureFiles",
     "Optimisation",
     "Propagation",
+    "Sensitivity",
     "StudyConfig",
     "StudyResult",
     "as_case",
@@ -99,6 +102,7 @@ __all__ = [
     "run_case",
     "run_study",
     "sample_parameters",
+    "sensitivity",
     "simulate_design",
     "validate_config",
     "write_report",

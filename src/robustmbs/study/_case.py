@@ -37,7 +37,7 @@ from robustmbs.stochastic import Gamma, IsoRoad, ParameterSpace, RandomDirection
 from robustmbs.study._case_config import BUILTIN_FACTORIES, CaseConfig
 
 __all__ = ["Case", "DesignVariable", "Output", "apply_design", "as_case", "build_case", "case_of",
-           "parameter_space", "sample_parameters"]
+           "parameter_space", "parameters_from_germs", "sample_parameters"]
 
 
 # -- the model ------------------------------------------------------------------------------
@@ -672,9 +672,20 @@ def sample_parameters(case: Case, indices: Sequence[int] | np.ndarray, level: fl
     """
     case = as_case(case)
     idx = np.asarray(indices)
-    space = parameter_space(case, level)
-    x = space.sample(case.config.seed, idx)
-    n = idx.size
+    x = parameter_space(case, level).sample(case.config.seed, idx)
+    return _parameters_of(case, x, idx.size, repeat)
+
+
+def parameters_from_germs(case: Case, germs: np.ndarray, level: float) -> tuple[mb.Parameters, np.ndarray]:
+    """:func:`sample_parameters` for given germ vectors (n, n_germs) of :func:`parameter_space`
+    (a pick-freeze design's rows, say) instead of the study's sample streams."""
+    case = as_case(case)
+    germs = np.atleast_2d(np.asarray(germs, float))
+    x = parameter_space(case, level).transform(germs)
+    return _parameters_of(case, x, germs.shape[0], 1)
+
+
+def _parameters_of(case: Case, x: dict[str, np.ndarray], n: int, repeat: int) -> tuple[mb.Parameters, np.ndarray]:
     params = case.asm.parameters(n * repeat)
 
     def rep(a: np.ndarray) -> np.ndarray:
@@ -685,7 +696,7 @@ def sample_parameters(case: Case, indices: Sequence[int] | np.ndarray, level: fl
             params.set_body(what, mass=rep(x[f"{germ}.mass"]), inertia=rep(x[f"{germ}.inertia"]),
                             com_offset=rep(x[f"{germ}.com"]))
         elif kind == "element":
-            _name, ekind, k, c, quantity = what
+            _, ekind, k, c, quantity = what
             table = params.spring if ekind == "spring" else params.cartesian
             if c is None:
                 table[quantity][:, k] = rep(x[germ])

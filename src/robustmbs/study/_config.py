@@ -100,6 +100,9 @@ class BudgetConfig(_Section):
     maxfev: Annotated[int, Field(ge=5)] = 60
     robustness_maxfev: Annotated[int, Field(ge=5)] = 30
     block_size: Annotated[int, Field(ge=1)] = 32
+    #: rows N of the Sobol pick-freeze design at d_opt (N (2 + n_groups) linearisations; 0: no
+    #: sensitivity stage)
+    sensitivity_samples: Annotated[int, Field(ge=0)] = 64
 
     @field_validator("robustness_levels")
     @classmethod
@@ -129,6 +132,7 @@ FULL_BUDGET: dict[str, Any] = {
     "maxfev": 200,
     "robustness_maxfev": 100,
     "block_size": 50,
+    "sensitivity_samples": 256,
 }
 
 

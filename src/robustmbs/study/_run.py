@@ -470,6 +470,15 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
             psd_freq = p_psd.psd(np.stack([d_init, d_opt]), level, f=np.maximum(acc_f, 1e-9))
             psd_freq_mean = np.nanmean(psd_freq[:, ok_time[: psd_freq.shape[1]]], axis=1)
             excitation = _excitation_realisation(case, speed)
+        sens = None
+        if b.sensitivity_samples:
+            if b.sensitivity_samples < 8:
+                raise InputError(f"`budget.sensitivity_samples` must be 0 (no stage) or >= 8, got "
+                                 f"{b.sensitivity_samples}")
+            with _Stage("sensitivity", timings, prog):
+                from robustmbs.study._sensitivity import sensitivity
+
+                sens = sensitivity(case, d_opt, n=b.sensitivity_samples, speed=speed, threads=workers)
         with _Stage("robustness", timings, prog):
             levels = tuple(float(x) for x in b.robustness_levels)
             p_rob = problem(b.robustness_samples, lines)
@@ -523,6 +532,7 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
         "init_time": _stats(ct_init, "nonlinear", scale),
         "opt_time": _stats(ct_opt, "nonlinear", scale),
         **mf,
+        "sensitivity": None if sens is None else sens.as_dict(case.performance_names),
         "time_vs_frequency": agreement,
         "optimisation": {
             "method": opt.method, "success": opt.success, "message": opt.message, "nfev": opt.nfev,
