@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -320,10 +319,6 @@ def test_mutated_case_files_give_a_case_or_an_input_error(doc, tmp_path):
     _case_or_input_error(_write(tmp_path, to_toml(doc).encode("utf-8")))
 
 
-@pytest.mark.xfail(strict=True, reason="build_case wraps only TypeError and InputError from the factory: "
-                   "reference_vehicle(body_inertia=1.0) raises ValueError ('Input must be 1- or 2-d'), "
-                   "half_track=0 ZeroDivisionError, quarter_car(sprung_mass=[1, 2]) ValueError, "
-                   "sprung_mass=nan a RuntimeWarning (reported in issue 12's follow-up)")
 @FUZZ
 @given(doc=mutated_documents(arguments=True))
 def test_the_factorys_arguments_give_a_case_or_an_input_error(doc, tmp_path):

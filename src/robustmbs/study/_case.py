@@ -319,8 +319,16 @@ def build_case(config: CaseConfig, base_dir: str | Path | None = None) -> Case:
         raise InputError(f"`model.arguments`: the factory {spec!r} refused them: {err}") from None
     except TypeError as err:
         raise InputError(f"`model.arguments` of {spec!r}: {err}") from None
+    except Exception as err:  # a user's factory may fail in any way: say which and with what
+        raise InputError(f"`model.arguments`: the factory {spec!r} failed with {config.model.arguments!r}: "
+                         f"{type(err).__name__}: {err}") from None
     model = _model_of(built, spec)
-    asm = model.assemble()
+    try:
+        asm = model.assemble()
+    except InputError as err:
+        raise InputError(f"`model`: the model of {spec!r} cannot be assembled: {err}") from None
+    except Exception as err:
+        raise InputError(f"`model`: the model of {spec!r} cannot be assembled: {type(err).__name__}: {err}") from None
     pc = ProblemCollector()
     bodies = [b.name for b in model.bodies]
     dynamic = set(asm.body_names[: asm.n_dynamic])
