@@ -15,7 +15,7 @@ nav:
   - Tutorials:
       - Overview: tutorials/index.md
       - A model of your own: tutorials/own-model.md
-      - A robust-design case: cases.md
+      - A robust-design case: tutorials/cases.md
       - The uncertainty model: tutorials/uncertainty.md
   - Architecture: architecture.md
   - Running on a cluster: cluster.md

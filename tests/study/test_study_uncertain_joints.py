@@ -1,5 +1,5 @@
 """Uncertain joints and internal forces in a case (issue 6): ``[uncertainty.joints]`` and
-``[uncertainty.elements]`` of the case file (docs/cases.md), their germs in the case's
+``[uncertainty.elements]`` of the case file (docs/tutorials/cases.md), their germs in the case's
 ParameterSpace, their values in the per-sample Parameters, and their effect on G through the
 frequency path. The case is the embedded reference study with tables added."""
 
@@ -170,7 +170,7 @@ def test_names_are_checked_against_the_model(tmp_path):
 
 def test_a_joint_without_an_axis_refuses_axis_dispersion(tmp_path):
     # A ball joint has a point and no axis: an axis dispersion on it is refused, its point
-    # half-width accepted. The model: the shaker rig of docs/cases.md with a lid on a ball.
+    # half-width accepted. The model: the shaker rig of docs/tutorials/cases.md with a lid on a ball.
     (tmp_path / "ball_rig.py").write_text(textwrap.dedent("""
         import numpy as np
         from robustmbs import multibody as mb
