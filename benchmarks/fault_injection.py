@@ -272,7 +272,10 @@ def clean_error(rc: int, err: str) -> tuple[bool, str]:
     """Exit code 2 with an ``error:`` line and no traceback."""
     line = next((x for x in err.splitlines() if x.startswith("error:")), "")
     ok = rc == 2 and bool(line) and "Traceback" not in err
-    return ok, (line[:110] if line else f"rc {rc}: " + " | ".join(err.strip().splitlines()[-2:])[:140])
+    if not line:
+        return ok, f"rc {rc}: " + " | ".join(err.strip().splitlines()[-2:])[:140]
+    flaws = ([] if rc == 2 else [f"rc {rc}"]) + (["a traceback on stderr"] if "Traceback" in err else [])
+    return ok, (f"{', '.join(flaws)} after: " if flaws else "") + line[:110]
 
 
 # -- the checks ---------------------------------------------------------------------------------
