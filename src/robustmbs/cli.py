@@ -363,17 +363,36 @@ def sensitivity(
 
 
 @app.command(name="show")
-def show(out: Annotated[Path, typer.Argument(help="A results directory.")] = Path("robustmbs-results")) -> None:
-    """Print the summary of a results directory."""
+def show(
+    out: Annotated[Path, typer.Argument(help="A results directory.")] = Path("robustmbs-results"),
+    samples: Annotated[bool, typer.Option("--samples", help="Print each sample's inputs beside its G (frequency "
+                                          "path) as a table instead of the summary.")] = False,
+    csv: Annotated[Path | None, typer.Option(help="With --samples: write the table to this CSV file too.")] = None,
+) -> None:
+    """Print the summary of a results directory, or each sample's inputs and outputs."""
     try:
         path = out / "summary.json"
         if not path.is_file():
             raise InputError(f"`out` must be a results directory with summary.json, got {str(out)!r}")
-        s = json.loads(path.read_text("utf-8"))
+        try:
+            s = json.loads(path.read_text("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise InputError(f"{path} is not a study's summary (not valid JSON: {err})") from None
+        if not isinstance(s, dict):
+            raise InputError(f"{path} must hold a JSON object, got {type(s).__name__}")
+        if samples:
+            from robustmbs.study import samples_table
+
+            df = samples_table(out)
+            if csv is not None:
+                df.to_csv(csv)
+            _out.print(df.to_string(max_rows=40, max_cols=12))
+            return
     except InputError as err:
         _fail(err)
         return
-    _out.print_json(data={k: s[k] for k in ("V", "d_init", "d_opt", "init", "opt") if k in s})
+    _out.print_json(data={k: s[k] for k in ("name", "V", "design_names", "d_init", "d_opt", "init", "opt")
+                          if k in s})
 
 
 def main() -> None:

@@ -328,3 +328,31 @@ def test_sobol_indices_of_the_case_and_an_input_that_cannot_matter():
         assert idx["sprung"]["total"] + idx["stiffness_tyre"]["total"] == pytest.approx(1.0, abs=0.35)
     # the comfort of the quarter car is driven by the sprung mass far more than by the tyre
     assert d["indices"]["comfort"]["sprung"]["total"] > d["indices"]["comfort"]["stiffness_tyre"]["total"]
+
+
+def test_each_samples_inputs_are_in_the_results_beside_its_outputs(tmp_path):
+    # Reference: the parameters the study's frequency path used, rebuilt independently from the
+    # seed (sample_parameters): equal exactly; the CLI prints and writes the same table.
+    from typer.testing import CliRunner
+
+    from robustmbs.cli import app
+    from robustmbs.study import load_samples, samples_table
+
+    data = quarter_case()
+    case = build_case(validate_config(data))
+    run_study(case, out=tmp_path / "out", report=False)
+    ds = load_samples(tmp_path / "out")
+    n = ds.sizes["sample"]
+    params, _ = sample_parameters(case, np.arange(n), 1.0)
+    k = case.asm.body_index("sprung")
+    np.testing.assert_array_equal(ds["x_sprung_mass"].values, params.mass[:, k])
+    np.testing.assert_array_equal(ds["x_sprung_inertia"].values, params.inertia[:, k])
+    _, e = case.asm.element_index("tyre")
+    np.testing.assert_array_equal(ds["x_stiffness_tyre"].values, params.spring["stiffness"][:, e])
+    assert ds["x_sprung_mass"].attrs["units"] == "kg" and ds["x_stiffness_tyre"].attrs["units"] == "N/m"
+    assert ds["x_germs"].dims == ("sample", "germ") and str(ds["germ"].values[0]) == "sprung[0]"
+    table = samples_table(tmp_path / "out")
+    assert table.shape[0] == n and "x_sprung_com[z]" in table.columns and "G_opt[comfort]" in table.columns
+    res = CliRunner().invoke(app, ["show", str(tmp_path / "out"), "--samples", "--csv", str(tmp_path / "s.csv")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "s.csv").read_text("utf-8").splitlines()[0].startswith("sample,G_init[comfort]")

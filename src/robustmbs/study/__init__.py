@@ -42,7 +42,15 @@ from robustmbs.study._case_config import (
 )
 from robustmbs.study._case_frequency import CaseProblem
 from robustmbs.study._config import FULL_BUDGET
-from robustmbs.study._run import PAPER, StudyResult, calibrate_speed, run_case, run_study
+from robustmbs.study._run import (
+    PAPER,
+    StudyResult,
+    calibrate_speed,
+    load_samples,
+    run_case,
+    run_study,
+    samples_table,
+)
 from robustmbs.study._sensitivity import Sensitivity, sensitivity
 
 # The figures and the report need matplotlib, which takes about a second to import: they
@@ -94,6 +102,7 @@ __all__ = [
     "is_case_document",
     "load_config",
     "load_results",
+    "load_samples",
     "make_figures",
     "optimize_design",
     "parameter_space",
@@ -102,6 +111,7 @@ __all__ = [
     "run_case",
     "run_study",
     "sample_parameters",
+    "samples_table",
     "sensitivity",
     "simulate_design",
     "validate_config",

@@ -38,15 +38,16 @@ from robustmbs import design as rd
 from robustmbs._files import OutputFolder
 from robustmbs.comfort import periodogram, weighting
 from robustmbs.errors import InputError
-from robustmbs.stochastic import check_memory, estimate_memory, make_executor, run_monte_carlo
+from robustmbs.stochastic import MonteCarloSampler, check_memory, estimate_memory, make_executor, run_monte_carlo
 from robustmbs.stochastic._store import BlockStore
-from robustmbs.study._case import Case, as_case, build_case
+from robustmbs.study._case import Case, as_case, build_case, parameter_space
 from robustmbs.study._case_config import CaseConfig
 from robustmbs.study._case_frequency import CaseBank, CaseLinearisation, CaseProblem, field_names
 from robustmbs.study._case_time import CaseTimeDomain, excitation_signals, time_method, time_record
 from robustmbs.study._paper import PAPER
 
-__all__ = ["PAPER", "CaseSession", "StudyResult", "calibrate_speed", "nominal_bank", "run_case", "run_study"]
+__all__ = ["PAPER", "CaseSession", "StudyResult", "calibrate_speed", "load_samples", "nominal_bank", "run_case",
+           "run_study", "samples_table"]
 
 class _NullStudyProgress:
     def stage(self, name: str) -> None:
@@ -573,6 +574,53 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
                        timings_s=timings)
 
 
+def load_samples(out: str | Path) -> xr.Dataset:
+    """Each sample of a finished study, its inputs beside its outputs: ``G_init``, ``G_opt``
+    (frequency path) and every ``x_*`` input of ``study.nc``, on the dimension ``sample``
+    (``ds.to_dataframe()`` gives a table; multi-axis inputs stay as xarray variables).
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        The results directory.
+
+    Returns
+    -------
+    xarray.Dataset
+    """
+    path = Path(out) / "study.nc"
+    if not path.is_file():
+        raise InputError(f"`out` must be a results directory with study.nc, got {str(out)!r}")
+    try:
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            keep = [k for k, v in ds.data_vars.items() if v.dims[:1] == ("sample",)]
+            return ds[keep].load()
+    except (OSError, ValueError) as err:
+        raise InputError(f"{path} cannot be read as a study's results: {err}") from None
+
+
+def samples_table(out: str | Path) -> Any:
+    """:func:`load_samples` as one row per sample (a pandas DataFrame): each component of G at
+    d_init and d_opt and each input value, a vector's or tensor's entries as their own columns
+    (``x_body_com[x]``, ``x_body_inertia[0,1]``); the germs are left out (they are in study.nc)."""
+    import pandas as pd
+
+    ds = load_samples(out)
+    cols: dict[str, np.ndarray] = {}
+    for name, v in ds.data_vars.items():
+        if name == "x_germs":
+            continue
+        a = np.asarray(v.values)
+        labels = [ds[d].values if d in ds.coords else np.arange(ds.sizes[d]) for d in v.dims[1:]]
+        if a.ndim == 1:
+            cols[name] = a
+            continue
+        for idx in np.ndindex(*a.shape[1:]):
+            key = ",".join(str(labels[k][i]) for k, i in enumerate(idx))
+            cols[f"{name}[{key}]"] = a[(slice(None), *idx)]
+    return pd.DataFrame(cols, index=pd.Index(np.asarray(ds["sample"].values), name="sample"))
+
+
 #: :func:`run_study` under the name of the case API.
 run_case = run_study
 
@@ -662,14 +710,66 @@ def _dataset(case, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G
     data["rob_d_opt"][2].setdefault("units", ", ".join(v.units or "1" for v in case.variables))
     data["road_psd_target"][2].setdefault("units", "m^2/Hz")
     data["road_psd_estimate"][2].setdefault("units", "m^2/Hz")
+    data.update(_sample_inputs(case, G_tab.shape[1]))
     ds = xr.Dataset({k: xr.Variable(dd, np.asarray(v), attrs) for k, (dd, v, attrs) in data.items()})
     ds = ds.assign_coords(g=list(case.performance_names), point=list(case.performance_names),
-                          design=list(case.design_names), g_units=("g", units))
+                          design=list(case.design_names), g_units=("g", units), sample=np.arange(G_tab.shape[1]),
+                          sample_time=np.arange(G_time.shape[0]))
+    if "xyz" in ds.dims:
+        ds = ds.assign_coords(xyz=["x", "y", "z"])
+    space = parameter_space(case)
+    if space.n_germs:
+        ds = ds.assign_coords(germ=[f"{n}[{k}]" for n, sl in space.germ_slices.items()
+                                    for k in range(sl.stop - sl.start)])
     ds.attrs.update({"title": f"robustmbs robust-design study: {case.config.name}",
                      "V": np.nan if summary["V"] is None else summary["V"], "V_units": "m/s",
                      "d_init": summary["d_init"], "d_opt": summary["d_opt"], "seed": case.config.seed,
                      "robustmbs_version": robustmbs.__version__})
     return ds
+
+
+#: Units of the random inputs' values, by the kind of law and its quantity.
+_INPUT_UNITS = {"mass": "kg", "com": "m", "inertia": "kg m^2", "stiffness": "N/m", "damping": "N s/m",
+                "axis": "1", "point": "m"}
+
+
+def _sample_inputs(case: Case, n: int) -> dict[str, tuple]:
+    """Each sample's inputs X^f (and X^d multipliers) beside its outputs: the values of every
+    random input of the frequency-path samples 0..n-1, their germs and seeds (sample ``i``
+    draws from ``SeedSequence(seed, spawn_key=(i, stream))``)."""
+    space = parameter_space(case)
+    if not space.n_germs or n == 0:
+        return {}
+    idx = np.arange(n)
+    germs = MonteCarloSampler().uniforms(case.config.seed, idx, space.n_germs)
+    x = space.transform(germs)
+    out: dict[str, tuple] = {
+        "x_germs": (("sample", "germ"), germs, {"units": "1", "long_name": "uniform germs of each sample's inputs, "
+                                                 "laid out as the parameter space's germ slices"}),
+        "x_seed": ((), np.int64(case.config.seed), {"long_name": "the study's seed (sample i: SeedSequence(seed, "
+                                                     "spawn_key=(i, stream)))"}),
+    }
+    for kind, germ, what, _ in case._laws:
+        if kind == "body":
+            parts = (("mass", ("sample",)), ("com", ("sample", "xyz")), ("inertia", ("sample", "row", "col")))
+            for part, dims in parts:
+                long = f"{part} of body {what}" + (" (offset from the nominal centre of mass, body frame)"
+                                                    if part == "com" else "")
+                out[f"x_{germ}_{part}"] = (dims, x[f"{germ}.{part}"], {"units": _INPUT_UNITS[part], "long_name": long})
+        elif kind == "element":
+            name, _, _, c, quantity = what
+            comp = "" if c is None else f", axis {'xyz'[c]}"
+            out[f"x_{germ}"] = (("sample",), x[germ], {"units": _INPUT_UNITS[quantity],
+                                                       "long_name": f"{quantity} of element {name}{comp}"})
+        else:
+            part = "axis" if kind == "joint_axis" else "point"
+            out[f"x_{germ}"] = (("sample", "xyz"), x[germ], {
+                "units": _INPUT_UNITS[part], "long_name": f"{part} of joint {what} (world, reference)"})
+    for v in case.variables:
+        if v.cov > 0:
+            out[f"x_xd_{v.name}"] = (("sample",), x[f"xd_{v.name}"], {
+                "units": "1", "long_name": f"X^d / d of design variable {v.name} (Gamma, mean 1)"})
+    return out
 
 
 def _cost_units(case: Case) -> str:
