@@ -27,6 +27,7 @@ import contextlib
 import errno
 import json
 import os
+import re
 import socket
 import tempfile
 import time
@@ -300,6 +301,7 @@ class OutputFolder:
         """
         if self._held:
             return self
+        self._remove_stale_temporaries()
         info = {"pid": os.getpid(), "host": socket.gethostname(),
                 "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "run_id": self.run_id}
         for _ in range(3):  # a stale lock removed, then one more try; races are refused
@@ -319,6 +321,18 @@ class OutputFolder:
                 continue
             raise OutputError(self._in_use(held))
         raise OutputError(self._in_use(self.holder() or {}))
+
+    def _remove_stale_temporaries(self) -> None:
+        """Delete the temporary files of atomic writes whose process is gone (a run killed
+        mid-write leaves ``.<name>.<pid>.<id>.tmp<suffix>``), in the folder and its immediate
+        sub-folders; a live process's are left alone."""
+        pattern = re.compile(r"^\..+\.(\d+)\.[0-9a-f]{12}\.tmp[^/]*$")
+        for folder in (self.path, *(p for p in self.path.iterdir() if p.is_dir() and not p.is_symlink())):
+            for p in folder.iterdir():
+                m = pattern.match(p.name)
+                if m and p.is_file() and not _pid_alive(int(m.group(1))):
+                    with contextlib.suppress(OSError):
+                        p.unlink()
 
     def _in_use(self, held: dict[str, Any]) -> str:
         where = str(self.path)

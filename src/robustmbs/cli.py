@@ -239,7 +239,9 @@ def simulate(
     speed_txt = "" if run.speed is None else f", V = {run.speed:.3f} m/s"
     _out.print(f"d: {_d(case.design_names, run.d)}{speed_txt}, status {run.status} {run.message}".rstrip())
     for k, o in enumerate(case.outputs):
-        _out.print(f"{o.name}: time path {_g(run.G[k])}, frequency path {_g(run.G_frequency[k])} {o.units}")
+        # a failed integration has no time-path value (its zeros would read as a number)
+        tp = _g(run.G[k]) if run.status == 0 else "failed"
+        _out.print(f"{o.name}: time path {tp}, frequency path {_g(run.G_frequency[k])} {o.units}")
     if out is not None:
         import xarray as xr
 

@@ -82,3 +82,29 @@ def test_every_sample_failing_is_one_clear_error(tmp_path):
     with pytest.raises(InputError, match=r"all \d+ samples of the linearisation at level 1 failed; the first reasons"):
         run_study(_case(suspension_stiffness=0.0), out=tmp_path / "out", report=False)
     assert np.all([p.name != "summary.json" for p in (tmp_path / "out").iterdir()])
+
+
+def test_a_killed_writes_temporary_is_removed_by_the_next_run(tmp_path):
+    import os
+
+    out = tmp_path / "out"
+    out.mkdir()
+    dead = out / ".summary.json.999999999.0123456789ab.tmp.json"  # no such process
+    live = out / f".table1.md.{os.getpid()}.0123456789ab.tmp.md"  # this process: not stale
+    dead.write_text("{", "utf-8")
+    live.write_text("x", "utf-8")
+    with OutputFolder(out):
+        pass
+    assert not dead.exists() and live.exists()
+
+
+def test_no_room_for_study_nc_is_one_clear_error_before_writing(tmp_path, monkeypatch):
+    import resource
+
+    out = tmp_path / "out"
+    run_study(_case(), out=out, report=False)
+    before = (out / "study.nc").read_bytes()
+    monkeypatch.setattr(resource, "getrlimit", lambda what: (1000, resource.RLIM_INFINITY))
+    with pytest.raises(InputError, match=r"could not write .*study\.nc.*needs about \d+ bytes.*file-size limit 1000"):
+        run_study(_case(), out=out, resume=True, report=False)
+    assert (out / "study.nc").read_bytes() == before

@@ -185,6 +185,9 @@ def propagate(config: Any, d: Any = None, *, n_samples: int | None = None,
             ok = res.status == 0
     finally:
         session.close()
+    if not np.any(ok):
+        why = "" if solver == "frequency" else f"; the first reasons: {[m for m in res.messages if m][:2]}"
+        raise InputError(f"all {ok.size} samples of the {solver} path failed at the design {d.tolist()}{why}")
     G = np.where(ok[:, None], G, np.nan)
     return Propagation(d=d, speed=v, solver=solver, names=case.performance_names, G=G,
                        cost=rd.robust_cost(G * case.scale, case.target, ok=ok))

@@ -264,7 +264,7 @@ class CaseBank:
     @functools.cached_property
     def valid(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         good = np.flatnonzero(self.ok)
-        return good, {k: np.ascontiguousarray(v[good]) for k, v in self.arrays.items()}
+        return good, {k: np.require(v[good], dtype=float, requirements=("C", "W")) for k, v in self.arrays.items()}
 
     def head(self, n: int) -> CaseBank:
         return CaseBank({k: v[:n] for k, v in self.arrays.items()}, self.ok[:n], self.d_ref,

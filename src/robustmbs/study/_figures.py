@@ -26,6 +26,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from robustmbs._files import atomic_path
 from robustmbs.errors import InputError
 from robustmbs.study._paper import PAPER
 
@@ -807,7 +808,9 @@ def _save(fig: Figure, fig_dir: Path, name: str, formats: Iterable[str]) -> list
         path = fig_dir / f"{name}.{fmt}"
         # no creation date in the PDF/SVG: a redrawn figure of the same study is the same file
         meta = {"CreationDate": None} if fmt == "pdf" else ({"Date": None} if fmt == "svg" else None)
-        fig.savefig(path, format=fmt, dpi=_DPI, metadata=meta)
+        # atomically: a failed write (disk full) leaves the previous figure, and says which
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=fmt, dpi=_DPI, metadata=meta)
         paths.append(path)
     return paths
 

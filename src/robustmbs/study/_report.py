@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from robustmbs._files import write_text
 from robustmbs.study._figures import (
     FIGURE_NAMES,
     FIGURE_TITLES,
@@ -745,5 +746,5 @@ def write_report(out_dir: str | Path) -> Path:
             f"<title>{_e(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
             + "\n".join(body) + f"\n<script>{_JS}</script>\n</body>\n</html>\n")
     path = out / "report.html"
-    path.write_text(page, encoding="utf-8")
+    write_text(path, page)  # atomically: a failed write leaves the previous report
     return path

@@ -23,6 +23,7 @@ import functools
 import json
 import math
 import platform
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +36,7 @@ import xarray as xr
 
 import robustmbs
 from robustmbs import design as rd
-from robustmbs._files import OutputFolder
+from robustmbs._files import OutputError, OutputFolder
 from robustmbs.comfort import periodogram, weighting
 from robustmbs.errors import InputError
 from robustmbs.stochastic import MonteCarloSampler, check_memory, estimate_memory, make_executor, run_monte_carlo
@@ -258,7 +259,10 @@ class CaseSession:
             self.recomputed += list(res.recomputed)
             if not np.any(res.status == 0):
                 raise InputError(_all_failed(f"the linearisation at level {lv:g}", res))
-            arrays = {k: np.asarray(res.outputs[k].values) for k in field_names(case)}
+            # writable C arrays: read back from the store they may be read-only views, which the
+            # compiled kernels would be specialised for anew (slower, with a performance warning)
+            arrays = {k: np.require(res.outputs[k].values, dtype=float, requirements=("C", "W"))
+                      for k in field_names(case)}
             self._banks[lv] = CaseBank(arrays, res.status == 0, d_ref, np.arange(n))
         return self._banks[lv]
 
@@ -772,6 +776,22 @@ def _sample_inputs(case: Case, n: int) -> dict[str, tuple]:
     return out
 
 
+def _room_for(path: Path, need: int) -> None:
+    """Refuse, before writing, a file that the disk or the process's file-size limit cannot
+    hold: HDF5 fails badly on a full disk (its clean-up after the error can crash the process),
+    so study.nc is checked first (``need``: bytes, an estimate with margin)."""
+    import resource
+
+    soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    free = shutil.disk_usage(path.parent).free
+    if (soft != resource.RLIM_INFINITY and need > soft) or need > free:
+        limit = f"the file-size limit {soft} bytes" if soft != resource.RLIM_INFINITY and need > soft else \
+            f"{free} bytes free on the disk"
+        raise OutputError(f"could not write {str(path)!r}: it needs about {need} bytes and there is room for "
+                          f"{limit}; the previous file, if any, is left as it was (free space, or lower the "
+                          "budget's sample counts)")
+
+
 def _cost_units(case: Case) -> str:
     """The units of D: the components' squared unit where every weight is 1 and the units agree,
     else the weighted sum's (the weights carry the conversion)."""
@@ -814,6 +834,7 @@ def _write(folder: OutputFolder, summary: dict, ds: xr.Dataset) -> None:
     """summary.json, study.nc and the tables, each written atomically (a failure leaves the
     previous file) and recorded in the folder's manifest."""
     folder.write_text("summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    _room_for(folder.path / "study.nc", int(ds.nbytes * 1.1) + (1 << 20))
     with folder.atomic_path("study.nc") as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")
     s = summary
