@@ -194,3 +194,32 @@ def test_bad_input():
         OutputPowerFamily(*model, f, w, L, dC=(np.ones((1, 2, 1)), np.ones((1, 3, 1))))
     with pytest.raises(InputError, match=r"`dC` given as factors must be a pair"):
         OutputPowerFamily(*model, f, w, L, dC=(np.ones((1, 2, 1)),))
+
+
+def test_the_kernel_sees_c_ordered_rows_for_one_output_without_a_dDv(monkeypatch):
+    # A family with one output row and no dDv: numpy laid the concatenation [Dv, Q^T] out like
+    # its inputs (neither C nor F order), so the kernel was compiled for an 'A' array, slower,
+    # with a NumbaPerformanceWarning (an error under this suite's filter on a fresh cache).
+    seen = []
+    real = kernels.family_build
+
+    def spy(*args):
+        seen.append([a.flags["C_CONTIGUOUS"] for a in args if isinstance(a, np.ndarray)])
+        return real(*args)
+
+    monkeypatch.setattr(kernels, "family_build", spy)
+    # a three-mass chain, one output, a damping change of rank 2 < n: the factors' transpose
+    # (S, 2, 3) beside the one output row (S, 1, 3)
+    S, n = 3, 3
+    K = 1e4 * np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 2.0]])
+    model = [np.eye(n), 1e-2 * K + np.eye(n), K, np.zeros((3, n, 1)), np.eye(n)[2:], np.zeros((1, n)),
+             np.zeros((3, 1, 1))]
+    model[3][0, 0, 0] = 1e4
+    dC = np.diag([1.0, 1.0, 0.0])
+    rep = [np.repeat(np.asarray(a)[None], S, axis=0) for a in (*model, dC)]
+    f, w = gl_log_rule(0.5, 20.0, 8)
+    first = OutputPowerFamily(*rep[:7], f, w, np.ones((1, 1)), dC=rep[7], dDv=None)
+    # the factors handed back (as the study does for a further family): C-ordered Q, whose
+    # transpose is not
+    OutputPowerFamily(*rep[:7], f, w, np.ones((1, 1)), dC=first.factors, dDv=None)
+    assert len(seen) == 2 and all(all(flags) for flags in seen)

@@ -496,8 +496,11 @@ class OutputPowerFamily:
         self.n_samples, self.rank, self.n_outputs = S, r, no
         nt = L.shape[-1]
         zeros = np.zeros((S, no, n))
-        Rz = np.concatenate([Dz, *([zeros] if has_d else []), np.zeros((S, r, n))], axis=1)
-        Rv = np.concatenate([Dv, *([dDv] if has_d else []), np.swapaxes(Qf, 1, 2)], axis=1)
+        # C order explicitly: numpy lays a concatenation out like its inputs, and with one output
+        # row beside the transposed factors that is neither C nor F order, which the kernel
+        # would be compiled for anew (slower, with a NumbaPerformanceWarning)
+        Rz = np.ascontiguousarray(np.concatenate([Dz, *([zeros] if has_d else []), np.zeros((S, r, n))], axis=1))
+        Rv = np.ascontiguousarray(np.concatenate([Dv, *([dDv] if has_d else []), np.swapaxes(Qf, 1, 2)], axis=1))
         Dpad = np.zeros((S, 3, Rz.shape[1], nu))
         Dpad[:, :, :no] = D
         nf = ff.size
