@@ -356,3 +356,57 @@ def test_each_samples_inputs_are_in_the_results_beside_its_outputs(tmp_path):
     res = CliRunner().invoke(app, ["show", str(tmp_path / "out"), "--samples", "--csv", str(tmp_path / "s.csv")])
     assert res.exit_code == 0, res.output
     assert (tmp_path / "s.csv").read_text("utf-8").splitlines()[0].startswith("sample,G_init[comfort]")
+
+
+def test_random_bushing_matrices_and_joint_friction_from_the_case_file(tmp_path):
+    # Reference: the laws' own means (an SG+ random matrix has mean the nominal matrix; a Gamma
+    # of mean mu): the sample means over 400 samples within 4 standard errors.
+    (tmp_path / "arm_rig.py").write_text(textwrap.dedent('''
+        import numpy as np
+        from robustmbs import multibody as mb
+
+        def rig():
+            m = mb.Model(gravity=(0, 0, -9.81), name="arm on a mount")
+            base = m.add_body("base", 0.0, position=(0, 0, 0))
+            m.add_joint(mb.Prismatic(m.ground, base, (0, 0, 0), (0, 0, 1), name="base_guide"))
+            m.add_joint(mb.Driving(m.ground, base, (0, 0, 0), (0, 0, 1), "floor", name="floor_drive"))
+            frame = m.add_body("frame", 20.0, np.diag([0.4, 0.4, 0.4]), (0, 0, 0))
+            K = np.diag([2e4, 2e4, 2e4, 500.0, 500.0, 500.0])
+            m.add_force(mb.BushingSpringDamper(base, frame, point=(0, 0, 0), stiffness=K, damping=2e-3 * K,
+                                               name="mount"))
+            arm = m.add_body("arm", 1.0, np.diag([1e-3, 0.03, 0.03]), (0.3, 0, 0.1))
+            hinge = m.add_joint(mb.Revolute(frame, arm, point=(0, 0, 0.1), axis=(0, 1, 0), name="hinge"))
+            m.add_force(mb.JointFriction(hinge, mu=0.15, radius=0.01, v_reg=0.05, name="pin_friction"))
+            return m
+    '''))
+    data = quarter_case()
+    data["model"] = {"factory": "arm_rig:rig"}
+    data["uncertainty"] = {"elements": {"mount": {"stiffness_dispersion": 0.2},
+                                        "pin_friction": {"friction_cov": 0.3}}}
+    data["excitation"] = {"kind": "psd", "inputs": ["floor"], "f": [1.0, 20.0], "psd": [1e-8, 1e-8]}
+    data["design"] = {"variables": [{"name": "c", "init": 1.0, "lower": 0.5, "upper": 2.0,
+                                     "targets": [{"element": "mount", "quantity": "damping", "component": 0}]}]}
+    data["performance"] = [{"name": "frame_vibration", "body": "frame", "weighting": "none"}]
+    with pytest.raises(InputError, match=r"'mount' is a bushing element; \['damping_cov'\] do not apply"):
+        d = {**data, "uncertainty": {"elements": {"mount": {"damping_cov": 0.1}}}}
+        build_case(validate_config(d), tmp_path)
+    with pytest.raises(InputError, match="three-axis spring-dampers"):  # a design variable on a bushing
+        build_case(validate_config(data), tmp_path)
+    data["design"]["variables"][0]["targets"] = [{"joint": "hinge", "quantity": "point_x"}]
+    data["design"]["variables"][0].update(init=0.0, lower=-0.01, upper=0.01)
+    case = build_case(validate_config(data), tmp_path)
+    params, _ = sample_parameters(case, np.arange(400), 1.0)
+    _, kb = case.asm.element_index("mount")
+    Ks = params.bushing["stiffness"][:, kb]
+    K0 = np.diag([2e4, 2e4, 2e4, 500.0, 500.0, 500.0])
+    assert np.all(np.linalg.eigvalsh(Ks) > 0) and np.std(Ks[:, 0, 0]) > 0
+    se = Ks.std(axis=0) / np.sqrt(400) + 1e-9 * np.abs(K0).max()
+    assert np.all(np.abs(Ks.mean(axis=0) - K0) < 4 * se)
+    _, kf = case.asm.element_index("pin_friction")
+    mu = params.friction["mu"][:, kf]
+    assert abs(mu.mean() - 0.15) < 4 * 0.15 * 0.3 / np.sqrt(400) and abs(mu.std() / 0.15 - 0.3) < 0.06
+    # the hinge point as a design variable: its x coordinate set in every sample
+    from robustmbs.study._case import apply_design
+
+    apply_design(case, params, [0.004])
+    assert np.all(params.joint_point[:, case.asm.joint_index("hinge"), 0] == 0.004)

@@ -33,7 +33,15 @@ import numpy as np
 
 from robustmbs import multibody as mb
 from robustmbs.errors import InputError, ProblemCollector
-from robustmbs.stochastic import Gamma, IsoRoad, ParameterSpace, RandomDirection, RandomPoint, RandomRigidBody
+from robustmbs.stochastic import (
+    Gamma,
+    IsoRoad,
+    ParameterSpace,
+    RandomDirection,
+    RandomPoint,
+    RandomPositiveDefiniteMatrix,
+    RandomRigidBody,
+)
 from robustmbs.study._case_config import BUILTIN_FACTORIES, CaseConfig
 
 __all__ = ["Case", "DesignVariable", "Output", "apply_design", "as_case", "build_case", "case_of",
@@ -455,10 +463,35 @@ def _laws(config: CaseConfig, asm: mb.Assembly, model: mb.Model, pc: ProblemColl
                 continue
             owner[name] = pattern
             kind, k = asm.element_index(name)
+            where = f"uncertainty.elements.{pattern}"
+            wrong = [key for key, applies in (
+                ("stiffness_cov", kind in ("spring", "cartesian")), ("damping_cov", kind in ("spring", "cartesian")),
+                ("stiffness_dispersion", kind == "bushing"), ("damping_dispersion", kind == "bushing"),
+                ("friction_cov", kind == "friction")) if getattr(law, key) and not applies]
+            if wrong:
+                pc.add(f"`{where}`: {name!r} is a {kind} element; {wrong} do not apply to it (stiffness_cov, "
+                       "damping_cov: spring-dampers and three-axis spring-dampers; stiffness_dispersion, "
+                       "damping_dispersion: bushings; friction_cov: joint friction)")
+                continue
+            if kind == "bushing":
+                for quantity in ("stiffness", "damping"):
+                    delta = getattr(law, f"{quantity}_dispersion")
+                    mean = params.bushing[quantity][0, k]
+                    if delta > 0 and np.any(mean):
+                        if np.min(np.linalg.eigvalsh(mean)) <= 0:
+                            pc.add(f"`{where}.{quantity}_dispersion`: the {quantity} matrix of bushing {name!r} is "
+                                   "not positive definite: an SG+ random matrix needs a positive-definite mean")
+                            continue
+                        laws.append(("element", f"{quantity}_{name}", (name, kind, k, None, quantity),
+                                     RandomPositiveDefiniteMatrix(mean, dispersion=delta)))
+                continue
+            if kind == "friction":
+                mean = float(params.friction["mu"][0, k])
+                if law.friction_cov > 0 and mean > 0:
+                    laws.append(("element", f"mu_{name}", (name, kind, k, None, "mu"),
+                                 Gamma(mean=mean, cov=law.friction_cov)))
+                continue
             if kind not in ("spring", "cartesian"):
-                if law.stiffness_cov or law.damping_cov:
-                    pc.add(f"`uncertainty.elements.{pattern}`: {name!r} is a {kind} element; Gamma stiffness and "
-                           "damping apply to spring-dampers and three-axis spring-dampers")
                 continue
             table = params.spring if kind == "spring" else params.cartesian
             if kind == "spring":
@@ -705,7 +738,8 @@ def _parameters_of(case: Case, x: dict[str, np.ndarray], n: int, repeat: int) ->
                             com_offset=rep(x[f"{germ}.com"]))
         elif kind == "element":
             _, ekind, k, c, quantity = what
-            table = params.spring if ekind == "spring" else params.cartesian
+            table = {"spring": params.spring, "cartesian": params.cartesian, "bushing": params.bushing,
+                     "friction": params.friction}[ekind]
             if c is None:
                 table[quantity][:, k] = rep(x[germ])
             else:

@@ -46,7 +46,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from robustmbs.comfort import WEIGHTING_PARAMETERS
 from robustmbs.errors import InputError
-from robustmbs.stochastic import MAX_DIRECTION_DISPERSION
+from robustmbs.stochastic import MAX_DIRECTION_DISPERSION, max_dispersion
 from robustmbs.study._config import (
     _INERTIA_DISPERSION_MAX,
     BudgetConfig,
@@ -117,13 +117,23 @@ class BodyLaw(_Section):
 
 
 class ElementLaw(_Section):
-    """Gamma stiffness and damping of the force elements a pattern matches, each non-zero
-    value of the chosen ``components`` (a three-axis spring-damper's axes 0, 1, 2; None: all;
-    a spring-damper has one value) an independent Gamma of mean its nominal value."""
+    """Random parameters of the force elements a pattern matches.
+
+    * spring-dampers and three-axis spring-dampers: Gamma stiffness and damping, each non-zero
+      value of the chosen ``components`` (a three-axis spring-damper's axes 0, 1, 2; None:
+      all; a spring-damper has one value) an independent Gamma of mean its nominal value;
+    * bushings: their 6x6 stiffness and damping matrices as random positive-definite matrices
+      of Soize's nonparametric model (SG+, mean the nominal matrix) of dispersion
+      ``stiffness_dispersion`` / ``damping_dispersion``;
+    * joint friction: a Gamma Coulomb coefficient of coefficient of variation ``friction_cov``.
+    """
 
     stiffness_cov: Cov = 0.0
     damping_cov: Cov = 0.0
     components: tuple[Annotated[int, Field(ge=0, le=2)], ...] | None = None
+    stiffness_dispersion: Annotated[float, Field(ge=0, lt=max_dispersion(6), allow_inf_nan=False)] = 0.0
+    damping_dispersion: Annotated[float, Field(ge=0, lt=max_dispersion(6), allow_inf_nan=False)] = 0.0
+    friction_cov: Cov = 0.0
 
 
 class UncertaintyCaseConfig(_Section):
@@ -491,9 +501,13 @@ class CaseConfig(_Section):
         for p, law in u.bodies.items():
             values[f"uncertainty.bodies.{p}.mass_cov"] = (law.mass_cov, gamma)
             values[f"uncertainty.bodies.{p}.inertia_dispersion"] = (law.inertia_dispersion, sg)
+        sg6 = (max_dispersion(6), False, "the SG+ dispersion of a 6x6 matrix")
         for p, law in u.elements.items():
             values[f"uncertainty.elements.{p}.stiffness_cov"] = (law.stiffness_cov, gamma)
             values[f"uncertainty.elements.{p}.damping_cov"] = (law.damping_cov, gamma)
+            values[f"uncertainty.elements.{p}.friction_cov"] = (law.friction_cov, gamma)
+            values[f"uncertainty.elements.{p}.stiffness_dispersion"] = (law.stiffness_dispersion, sg6)
+            values[f"uncertainty.elements.{p}.damping_dispersion"] = (law.damping_dispersion, sg6)
         for p, law in u.joints.items():
             values[f"uncertainty.joints.{p}.axis_dispersion"] = (
                 law.axis_dispersion, (MAX_DIRECTION_DISPERSION, True, "a RandomDirection's dispersion, rad"))

@@ -734,7 +734,7 @@ def _dataset(case, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G
 
 #: Units of the random inputs' values, by the kind of law and its quantity.
 _INPUT_UNITS = {"mass": "kg", "com": "m", "inertia": "kg m^2", "stiffness": "N/m", "damping": "N s/m",
-                "axis": "1", "point": "m"}
+                "axis": "1", "point": "m", "mu": "1"}
 
 
 def _sample_inputs(case: Case, n: int) -> dict[str, tuple]:
@@ -761,10 +761,12 @@ def _sample_inputs(case: Case, n: int) -> dict[str, tuple]:
                                                     if part == "com" else "")
                 out[f"x_{germ}_{part}"] = (dims, x[f"{germ}.{part}"], {"units": _INPUT_UNITS[part], "long_name": long})
         elif kind == "element":
-            name, _, _, c, quantity = what
+            name, ekind, _, c, quantity = what
             comp = "" if c is None else f", axis {'xyz'[c]}"
-            out[f"x_{germ}"] = (("sample",), x[germ], {"units": _INPUT_UNITS[quantity],
-                                                       "long_name": f"{quantity} of element {name}{comp}"})
+            dims = ("sample", "row6", "col6") if ekind == "bushing" else ("sample",)
+            out[f"x_{germ}"] = (dims, x[germ], {"units": _INPUT_UNITS[quantity] if ekind != "bushing" else
+                                                "SI (N/m, N/rad, N m/m, N m/rad)",
+                                                "long_name": f"{quantity} of element {name}{comp}"})
         else:
             part = "axis" if kind == "joint_axis" else "point"
             out[f"x_{germ}"] = (("sample", "xyz"), x[germ], {
