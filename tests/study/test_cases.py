@@ -410,3 +410,35 @@ def test_random_bushing_matrices_and_joint_friction_from_the_case_file(tmp_path)
 
     apply_design(case, params, [0.004])
     assert np.all(params.joint_point[:, case.asm.joint_index("hinge"), 0] == 0.004)
+
+
+def test_a_weighting_table_and_a_band_of_ones_own():
+    # References: (1) a table of the Wk magnitude on 2000 log-spaced points gives Wk's G to the
+    # table's interpolation error (1e-4, linear in ln f at steps of 0.0036); (2) a component
+    # band [1, 8] Hz gives the trapezoid of the exact PSD on a 20 000-point grid of that band
+    # (its error 1e-7), to the rule's 1e-6.
+    from robustmbs.comfort import weighted_rms, weighting
+
+    ft = np.geomspace(0.4, 90.0, 2000)
+    data = quarter_case()
+    data["performance"] = [
+        {"name": "wk", "body": "sprung", "weighting": "Wk"},
+        {"name": "table", "body": "sprung", "weighting": "table",
+         "weighting_table": {"f": ft.tolist(), "gain": weighting(ft, "Wk").tolist()}},
+        {"name": "narrow", "body": "sprung", "weighting": "none", "band": [1.0, 8.0]},
+    ]
+    case = build_case(validate_config(data))
+    prob = CaseProblem(case, speed=20.0, bank=lambda lv: bank_of(case, 3), n_samples=3)
+    G, ok = prob.performance_batch(case.d_init[None])
+    assert ok.all()
+    np.testing.assert_allclose(G[0, :, 1], G[0, :, 0], rtol=1e-4)
+    f = np.linspace(1.0, 8.0, 20000)
+    S = prob.psd(case.d_init[None], 1.0, f)[0, :, 2]
+    np.testing.assert_allclose(G[0, :, 2], weighted_rms(f, S, kind=None, band=(1.0, 8.0)), rtol=1e-6)
+    bad = quarter_case()
+    bad["performance"] = [{"name": "x", "body": "sprung", "weighting": "table"}]
+    with pytest.raises(InputError, match="`weighting` = 'table' goes with a `weighting_table`"):
+        validate_config(bad)
+    bad["performance"] = [{"name": "x", "body": "sprung", "band": [0.1, 200.0]}]
+    with pytest.raises(InputError, match=r"`band` \(0.1, 200.0\) Hz must lie inside `solver.band`"):
+        validate_config(bad)

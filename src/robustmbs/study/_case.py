@@ -149,6 +149,16 @@ class Output:
     element: tuple[str, int, int | None, int, int] | None = None
     element_name: str = ""
     description: str = ""
+    band: tuple[float, float] | None = None
+    table: Any = None
+
+    def magnitude(self, f: np.ndarray) -> np.ndarray:
+        """The frequency weighting's magnitude at ``f`` [Hz] (1 without one)."""
+        from robustmbs.comfort import weighting
+
+        if self.table is not None:
+            return self.table.magnitude(f)
+        return np.ones_like(f) if self.weighting is None else weighting(f, self.weighting)
 
 
 @dataclass(frozen=True)
@@ -277,7 +287,7 @@ class Case:
             ],
             "performance": [
                 {"name": o.name, "kind": o.kind, "units": o.units, "target": o.target, "weight": o.weight,
-                 "weighting": o.weighting or "none", "description": o.description}
+                 "weighting": o.weighting or "none", "band": list(o.band), "description": o.description}
                 for o in self.outputs
             ],
             "constraints": [c.model_dump() for c in self.config.design.constraints],
@@ -353,7 +363,8 @@ def build_case(config: CaseConfig, base_dir: str | Path | None = None) -> Case:
         direction = direction / max(np.linalg.norm(direction), 1e-300)
         weighting = None if p.weighting == "none" else p.weighting
         common = dict(name=p.name, kind=p.kind, units=p.units, weighting=weighting, target=p.target,
-                      weight=p.weight, direction=direction, description=p.description)
+                      weight=p.weight, direction=direction, description=p.description,
+                      band=tuple(config.solver.band if p.band is None else p.band), table=p.weighting_table)
         if p.kind in ("acceleration", "relative_displacement"):
             ok = True
             for key, b in (("body", p.body), ("relative_body", p.relative_body)):

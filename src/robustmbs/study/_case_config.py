@@ -383,6 +383,28 @@ class DesignCaseConfig(_Section):
         return self
 
 
+class WeightingTableConfig(_Section):
+    """A frequency weighting of one's own: its magnitude ``gain`` [1] at the frequencies ``f``
+    [Hz], interpolated linearly in ``ln f``, zero outside the table."""
+
+    f: tuple[PositiveFloat, ...] = Field(min_length=2)
+    gain: tuple[NonNegativeFloat, ...] = Field(min_length=2)
+
+    @model_validator(mode="after")
+    def _table(self) -> WeightingTableConfig:
+        if len(self.f) != len(self.gain):
+            raise ValueError(f"`f` and `gain` must have the same length, got {len(self.f)} and {len(self.gain)}")
+        if any(b <= a for a, b in zip(self.f, self.f[1:], strict=False)):
+            raise ValueError("`f` must be strictly increasing")
+        if not any(g > 0 for g in self.gain):
+            raise ValueError("`gain` must be positive somewhere")
+        return self
+
+    def magnitude(self, f: np.ndarray) -> np.ndarray:
+        """The weighting's magnitude at ``f`` [Hz] (f > 0)."""
+        return np.interp(np.log(f), np.log(np.asarray(self.f)), np.asarray(self.gain), left=0.0, right=0.0)
+
+
 class PerformanceConfig(_Section):
     """One component of g, an output functional of the response, with its target and weight.
 
@@ -398,8 +420,9 @@ class PerformanceConfig(_Section):
       (``element``; a three-axis spring-damper's ``component``, in the world frame) [N]
       (dynamic tyre load).
 
-    ``weighting``: an ISO 2631-1 weighting (Wk, Wd, Wc, ...) or "none"; integrated over
-    ``solver.band``. The cost is ``D = E{sum_k weight_k (G_k - target_k)^2}``.
+    ``weighting``: an ISO 2631-1 weighting (Wk, Wd, Wc, ...), "none", or "table" with a
+    ``weighting_table`` of one's own; integrated over ``band`` (default ``solver.band``).
+    The cost is ``D = E{sum_k weight_k (G_k - target_k)^2}``.
     """
 
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
@@ -412,6 +435,8 @@ class PerformanceConfig(_Section):
     element: str | None = None
     component: Annotated[int, Field(ge=0, le=2)] | None = None
     weighting: str = "Wk"
+    weighting_table: WeightingTableConfig | None = None
+    band: Pair | None = None
     target: NonNegativeFloat = 0.0
     weight: PositiveFloat = 1.0
     description: str = ""
@@ -435,9 +460,13 @@ class PerformanceConfig(_Section):
                 problems.append("kind 'element_force' needs `element`")
             if self.body is not None or self.point is not None:
                 problems.append("kind 'element_force' takes `element`, not `body`/`point`")
-        if self.weighting != "none" and self.weighting not in WEIGHTING_PARAMETERS:
-            problems.append(f"`weighting` must be 'none' or one of {sorted(WEIGHTING_PARAMETERS)}, "
+        if self.weighting not in ("none", "table") and self.weighting not in WEIGHTING_PARAMETERS:
+            problems.append(f"`weighting` must be 'none', 'table' or one of {sorted(WEIGHTING_PARAMETERS)}, "
                             f"got {self.weighting!r}")
+        if (self.weighting == "table") != (self.weighting_table is not None):
+            problems.append("`weighting` = 'table' goes with a `weighting_table` (f, gain), and only then")
+        if self.band is not None and not self.band[0] < self.band[1]:
+            problems.append(f"`band` must be (low, high) Hz with low < high, got {self.band}")
         if problems:
             raise ValueError("; ".join(problems))
         return self
@@ -483,6 +512,11 @@ class CaseConfig(_Section):
         clash = sorted(dvars & set(names))
         if clash:
             problems.append(f"names {clash} are both design variables and performance components")
+        lo, hi = self.solver.band
+        for k, p in enumerate(self.performance):
+            if p.band is not None and not (lo <= p.band[0] and p.band[1] <= hi):
+                problems.append(f"performance[{k}] ({p.name}): `band` {p.band} Hz must lie inside `solver.band` "
+                                f"{self.solver.band} Hz")
         problems += self._level_problems()
         if problems:
             raise ValueError("; ".join(problems))

@@ -54,8 +54,8 @@ def _zero_inputs(asm: mb.Assembly) -> dict[str, mb.Signal]:
     return {name: mb.Signal(np.zeros(4), 1.0) for name in asm.input_names}
 
 
-def _band(case: Case, speed: float | None) -> tuple[float, float]:
-    lo, hi = case.config.solver.band
+def _band(case: Case, speed: float | None, band: tuple[float, float] | None = None) -> tuple[float, float]:
+    lo, hi = case.config.solver.band if band is None else band
     ex = case.excitation
     if ex.kind == "iso8608":
         r_lo, r_hi = ex.road.frequency_band(speed)
@@ -68,16 +68,18 @@ def _band(case: Case, speed: float | None) -> tuple[float, float]:
     return a, b
 
 
-def frequency_rule(case: Case, speed: float | None) -> tuple[np.ndarray, np.ndarray]:
+def frequency_rule(case: Case, speed: float | None, band: tuple[float, float] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. (7)'s quadrature on the case: composite Gauss-Legendre in ``ln f``, 8 nodes per
-    panel, over the part of ``solver.band`` where the excitation's PSD is non-zero.
+    panel, over the part of ``band`` (default ``solver.band``) where the excitation's PSD is
+    non-zero.
 
     Returns
     -------
     f, w : ndarray, shape (n,)
         Nodes [Hz], increasing, and weights [Hz]: ``int g df ~ sum w_j g(f_j)``.
     """
-    a, b = _band(case, speed)
+    a, b = _band(case, speed, band)
     n_panels = -(-case.config.solver.n_frequencies // _GL_NODES)
     x, wx = np.polynomial.legendre.leggauss(_GL_NODES)
     edges = np.linspace(np.log(a), np.log(b), n_panels + 1)
@@ -114,18 +116,37 @@ def _rows_of(a: np.ndarray, ks: np.ndarray, axis: int) -> np.ndarray:
 
 def weight_groups(case: Case, f: np.ndarray, qw: np.ndarray, speed: float | None
                   ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``[(output indices, weights (n_f,))]``: the components that share one weight vector."""
+    """``[(output indices, weights (n_f,))]`` on the rule ``f, qw`` of ``solver.band``: the
+    components that share one weight vector (their weighting, band and frequency factor)."""
+    return [(ks, w) for ks, _, w, _ in rules(case, speed, (f, qw))]
+
+
+def rules(case: Case, speed: float | None, base: tuple[np.ndarray, np.ndarray] | None = None
+          ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """``[(output indices, f, weights, mixing)]``: one Eq. (7) rule per group of components
+    that share their weighting, band and frequency factor (one modal form per group and
+    sample); ``base``: the rule on ``solver.band`` (computed when not given)."""
     groups: dict[tuple, list[int]] = collections.OrderedDict()
     for k, o in enumerate(case.outputs):
-        groups.setdefault((o.weighting, o.power), []).append(k)
+        table = None if o.table is None else (o.table.f, o.table.gain)
+        groups.setdefault((o.weighting, table, o.power, o.band), []).append(k)
+    default = tuple(case.config.solver.band)
     out = []
-    for (kind, power), ks in groups.items():
-        w = qw if kind is None else qw * weighting(f, kind) ** 2
+    for (kind, _, power, band), ks in groups.items():
+        if band is None or tuple(band) == default:
+            f, qw = base if base is not None else frequency_rule(case, speed)
+        else:
+            f, qw = frequency_rule(case, speed, band)
+        o = case.outputs[ks[0]]
+        if o.table is not None:
+            w = qw * o.table.magnitude(f) ** 2
+        else:
+            w = qw if kind is None else qw * weighting(f, kind) ** 2
         if case.excitation.kind == "iso8608":
             w = w * case.excitation.road.psd_temporal(f, speed)
         if power:
             w = w * (2.0 * np.pi * f) ** (-2.0 * power)
-        out.append((np.array(ks), w))
+        out.append((np.array(ks), f, w, mixing(case, f, speed)))
     return out
 
 
@@ -316,8 +337,10 @@ class CaseProblem:
         self._general: dict[float, tuple[mb.Parameters, np.ndarray, np.ndarray]] = {}
         self.scale = case.scale if scaled else np.ones(case.n_g)
         self.f, self.quadrature_weights = frequency_rule(case, self.speed)
-        self.groups = weight_groups(case, self.f, self.quadrature_weights, self.speed)
         self.mixing = mixing(case, self.f, self.speed)
+        #: the Eq. (7) rules of the groups of components: (output indices, f, weights, mixing)
+        self.rules = rules(case, self.speed, (self.f, self.quadrature_weights))
+        self.groups = [(ks, w) for ks, _, w, _ in self.rules]
         self.n_evaluations = 0
 
     # -- banks -------------------------------------------------------------------------------
@@ -364,9 +387,9 @@ class CaseProblem:
     def _power(self, M, C, K, B, Dz, Dv, D) -> tuple[np.ndarray, np.ndarray]:
         power = np.empty((M.shape[0], self.case.n_g))
         stable = np.ones(M.shape[0], dtype=bool)
-        for ks, w in self.groups:
+        for ks, f, w, L in self.rules:
             r = weighted_output_power(M, C, K, B, _rows_of(Dz, ks, 1), _rows_of(Dv, ks, 1), _rows_of(D, ks, 2),
-                                      self.f, w, self.mixing, threads=self.threads)
+                                      f, w, L, threads=self.threads)
             power[:, ks] = r.power
             stable &= ~r.unstable
         return power, stable
@@ -400,10 +423,10 @@ class CaseProblem:
         C, Dv = self._model_at(sub, np.arange(S), dd)
         power = np.empty((d0s.size, S, self.case.n_g))
         stable = np.ones(S, dtype=bool)
-        for gi, (ks, w) in enumerate(self.groups):
+        for gi, (ks, f, w, L) in enumerate(self.rules):
             key = (float(level), samples.start, samples.stop, gi)
             fam = OutputPowerFamily(sub["M"], C, sub["K"], sub["B"], _rows_of(sub["Dz"], ks, 1), _rows_of(Dv, ks, 1),
-                                    _rows_of(sub["D"], ks, 2), self.f, w, self.mixing,
+                                    _rows_of(sub["D"], ks, 2), f, w, L,
                                     dC=self._factors.get(key, sub["C_0"]), dDv=_rows_of(sub["Dv_0"], ks, 1),
                                     threads=self.threads)
             self._factors[key] = fam.factors
@@ -584,10 +607,10 @@ class CaseLine:
             dd = np.zeros((S, problem.case.n_d))
             dd[:, 1:] = rest - d_ref[1:]
             C, Dv = problem._model_at(arrays, np.arange(S), dd)
-            for ks, w in problem.groups:
+            for ks, f, w, L in problem.rules:
                 fam = OutputPowerFamily(arrays["M"], C, arrays["K"], arrays["B"], _rows_of(arrays["Dz"], ks, 1),
-                                        _rows_of(Dv, ks, 1), _rows_of(arrays["D"], ks, 2), problem.f, w,
-                                        problem.mixing, dC=arrays["C_0"], dDv=_rows_of(arrays["Dv_0"], ks, 1),
+                                        _rows_of(Dv, ks, 1), _rows_of(arrays["D"], ks, 2), f, w, L,
+                                        dC=arrays["C_0"], dDv=_rows_of(arrays["Dv_0"], ks, 1),
                                         threads=problem.threads)
                 self._families.append((ks, fam))
         self._d0_ref = d_ref[0]

@@ -163,7 +163,9 @@ def time_run(case: Case, designs: Sequence[Sequence[float]], speed: float | None
     messages = [list(res.message)[k * n : (k + 1) * n] for k in range(nd)]
     y = np.where(np.isfinite(y), y, 0.0)  # a diverged run is reported by status
     spec = periodogram(y, 1.0 / rec.dt, transient=rec.transient)
-    G = np.stack([weighted_rms(spec.f, spec.S[:, k], kind=o.weighting, band=tuple(case.config.solver.band))
+    G = np.stack([weighted_rms(spec.f, spec.S[:, k], kind=o.weighting, band=o.band) if o.table is None else
+                  weighted_rms(spec.f, spec.S[:, k] * o.table.magnitude(np.maximum(spec.f, 1e-300)) ** 2,
+                               kind=None, band=o.band)
                   for k, o in enumerate(case.outputs)], axis=-1)
 
     def by_sample(a: np.ndarray) -> np.ndarray:
