@@ -442,3 +442,18 @@ def test_a_weighting_table_and_a_band_of_ones_own():
     bad["performance"] = [{"name": "x", "body": "sprung", "band": [0.1, 200.0]}]
     with pytest.raises(InputError, match=r"`band` \(0.1, 200.0\) Hz must lie inside `solver.band`"):
         validate_config(bad)
+
+
+@pytest.mark.slow
+def test_a_case_from_a_users_module_on_dask_workers_gives_the_serial_numbers(tmp_path):
+    # The same samples by any executor (seeds by sample index): a local Dask cluster of two
+    # worker processes, which import the case's factory module from its folder, gives the
+    # serial run's summary exactly.
+    (tmp_path / "qc_rig.py").write_text("from robustmbs.models import quarter_car\n\n\ndef rig():\n"
+                                        "    return quarter_car(sprung_mass=320.0)\n")
+    data = quarter_case(model={"factory": "qc_rig:rig"})
+    serial = run_study(build_case(validate_config(data), tmp_path), out=tmp_path / "serial", report=False).summary
+    data["execution"] = {"executor": "dask", "workers": 2}
+    dask = run_study(build_case(validate_config(data), tmp_path), out=tmp_path / "dask", report=False).summary
+    for key in ("d_opt", "init", "opt", "init_time", "opt_time", "robustness"):
+        assert dask[key] == serial[key], key
