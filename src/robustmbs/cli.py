@@ -7,7 +7,6 @@ traceback. Progress is shown with rich; the library itself never prints.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -372,16 +371,10 @@ def show(
     csv: Annotated[Path | None, typer.Option(help="With --samples: write the table to this CSV file too.")] = None,
 ) -> None:
     """Print the summary of a results directory, or each sample's inputs and outputs."""
+    from robustmbs.study import load_summary
+
     try:
-        path = out / "summary.json"
-        if not path.is_file():
-            raise InputError(f"`out` must be a results directory with summary.json, got {str(out)!r}")
-        try:
-            s = json.loads(path.read_text("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise InputError(f"{path} is not a study's summary (not valid JSON: {err})") from None
-        if not isinstance(s, dict):
-            raise InputError(f"{path} must hold a JSON object, got {type(s).__name__}")
+        s = load_summary(out)
         if samples:
             from robustmbs.study import samples_table
 
@@ -393,8 +386,8 @@ def show(
     except InputError as err:
         _fail(err)
         return
-    _out.print_json(data={k: s[k] for k in ("name", "V", "design_names", "d_init", "d_opt", "init", "opt")
-                          if k in s})
+    _out.print_json(data={"name": s.name, "V": s.V, "design_names": s.design_names, "d_init": s.d_init,
+                          "d_opt": s.d_opt, "init": s.init, "opt": s.opt})
 
 
 def main() -> None:

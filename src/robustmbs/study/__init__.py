@@ -52,6 +52,7 @@ from robustmbs.study._run import (
     samples_table,
 )
 from robustmbs.study._sensitivity import Sensitivity, sensitivity
+from robustmbs.study._summary import StudySummary, load_summary
 
 # The figures and the report need matplotlib, which takes about a second to import: they
 # are loaded on first use, so that importing the study (a Monte Carlo worker does) stays cheap.
@@ -94,6 +95,7 @@ __all__ = [
     "Sensitivity",
     "StudyConfig",
     "StudyResult",
+    "StudySummary",
     "as_case",
     "build_case",
     "calibrate_speed",
@@ -103,6 +105,7 @@ __all__ = [
     "load_config",
     "load_results",
     "load_samples",
+    "load_summary",
     "make_figures",
     "optimize_design",
     "parameter_space",

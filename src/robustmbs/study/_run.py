@@ -46,6 +46,7 @@ from robustmbs.study._case_config import CaseConfig
 from robustmbs.study._case_frequency import CaseBank, CaseLinearisation, CaseProblem, field_names
 from robustmbs.study._case_time import CaseTimeDomain, excitation_signals, time_method, time_record
 from robustmbs.study._paper import PAPER
+from robustmbs.study._summary import StudySummary
 
 __all__ = ["PAPER", "CaseSession", "StudyResult", "calibrate_speed", "load_samples", "nominal_bank", "run_case",
            "run_study", "samples_table"]
@@ -73,7 +74,7 @@ class StudyResult:
     out : pathlib.Path
         The results directory.
     summary : dict
-        The content of ``summary.json``.
+        The content of ``summary.json`` (:attr:`typed`: the same as a :class:`StudySummary`).
     dataset : xarray.Dataset
         The content of ``study.nc``.
     design : robustmbs.design.DesignResult
@@ -91,6 +92,11 @@ class StudyResult:
     cost_map: Any = field(repr=False)
     robustness: Any = field(repr=False)
     timings_s: dict = field(default_factory=dict)
+
+    @property
+    def typed(self) -> Any:
+        """The summary as a :class:`~robustmbs.study.StudySummary`."""
+        return StudySummary.from_json(self.summary)
 
 
 
@@ -520,7 +526,7 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
             "per design [init, opt] and component, on the same samples",
         }
     timings["total"] = time.perf_counter() - t_start
-    summary = {
+    typed = StudySummary(**_jsonable({
         "name": cfg.name,
         "case": case.describe(),
         "design_names": list(case.design_names),
@@ -536,7 +542,7 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
         "opt": _stats(c_opt, "frequency", scale),
         "init_time": _stats(ct_init, "nonlinear", scale),
         "opt_time": _stats(ct_opt, "nonlinear", scale),
-        **mf,
+        "init_mf": mf.get("init_mf"), "opt_mf": mf.get("opt_mf"),
         "sensitivity": None if sens is None else sens.as_dict(case.performance_names),
         "time_vs_frequency": agreement,
         "optimisation": {
@@ -565,10 +571,11 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
         "versions": {"robustmbs": robustmbs.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
                      "xarray": xr.__version__, "python": platform.python_version()},
         "config": cfg.model_dump(),
-    }
-    if cfg.model.factory == "reference_vehicle" and case.performance_names == ("G1", "G2"):
-        summary["paper"] = PAPER  # the paper's application: its numbers to compare with
-    summary = _jsonable(summary)
+        # the paper's application: its numbers to compare with
+        "paper": PAPER if cfg.model.factory == "reference_vehicle" and case.performance_names == ("G1", "G2")
+        else None,
+    }))
+    summary = typed.to_json()
     ds = _dataset(case, summary, excitation, acc_f, psd_time, psd_freq_mean, cmap, G_tab / scale,
                   G_time / scale, ok_time, conv_init, conv_opt, rob)
     _write(folder, summary, ds)
