@@ -109,6 +109,8 @@ def test_init_outside_the_box_and_time_inconsistencies():
     with pytest.raises(InputError) as info:
         load_config(None, time={"transient": 150.0})
     assert "`time`" in str(info.value) and "`transient` (150.0 s)" in str(info.value)
+    with pytest.raises(InputError, match=r"`time.dt` = 0.01 s puts the time path's Nyquist frequency .* 50 Hz below"):
+        load_config(None, time={"dt": 0.01})
     cfg = default_config().model_dump()
     cfg["design"]["variables"][0]["init"] = 5000.0
     from robustmbs.study import validate_config

@@ -513,6 +513,12 @@ class CaseConfig(_Section):
         if clash:
             problems.append(f"names {clash} are both design variables and performance components")
         lo, hi = self.solver.band
+        dt = self.time.dt if b.time_dt is None else b.time_dt
+        if 0.5 / dt <= hi:
+            where = "budget.time_dt" if b.time_dt is not None else "time.dt"
+            problems.append(f"`{where}` = {dt:g} s puts the time path's Nyquist frequency 1/(2 dt) = {0.5 / dt:g} Hz "
+                            f"below the top of `solver.band` ({hi:g} Hz): the periodogram would miss the band's top; "
+                            f"use dt < {0.5 / hi:g} s")
         for k, p in enumerate(self.performance):
             if p.band is not None and not (lo <= p.band[0] and p.band[1] <= hi):
                 problems.append(f"performance[{k}] ({p.name}): `band` {p.band} Hz must lie inside `solver.band` "
