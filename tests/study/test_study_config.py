@@ -100,7 +100,7 @@ map_samples = "many"
     assert "`lower` = 4000 must be < `upper` = 200 (inverted interval)" in text
     assert "`lower` = 100 must be < `upper` = 100 (empty interval)" in text
     assert "quantity 'damping' needs exactly `element`" in text
-    assert "`weighting` must be 'none' or one of" in text
+    assert "`weighting` must be 'none', 'table' or one of" in text
     assert "got -1" in text and "got 1.5" in text
     assert str(p) in problems[0]
 
