@@ -118,6 +118,19 @@ def _check_picklable(fn: Any, where: str) -> None:
         ) from None
 
 
+def _share_cores(threads: int) -> None:
+    """A worker process's initializer: at most ``threads`` threads for the compiled kernels
+    (numba's own and the RK4 kernel's thread pool, which reads numba's setting at each call),
+    unless the user set NUMBA_NUM_THREADS."""
+    if "NUMBA_NUM_THREADS" in os.environ:
+        return
+    os.environ["NUMBA_NUM_THREADS"] = str(threads)
+    import numba
+
+    numba.config.NUMBA_NUM_THREADS = min(threads, numba.config.NUMBA_NUM_THREADS)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+
+
 class ProcessExecutor(_ContextManager):
     """Evaluate items in local worker processes (:mod:`concurrent.futures`).
 
@@ -171,7 +184,12 @@ class ProcessExecutor(_ContextManager):
     def _ensure_pool(self) -> cf.ProcessPoolExecutor:
         if self._pool is None:
             ctx = multiprocessing.get_context(self.start_method)
-            self._pool = cf.ProcessPoolExecutor(max_workers=self.n_workers, mp_context=ctx)
+            # the workers share the cores: each gets its part of them for the compiled
+            # kernels' own threads (two threads in each of two workers on two cores made the
+            # time path's stage 1.4 times slower, measured on the reference study)
+            threads = max(1, (os.cpu_count() or 1) // self.n_workers)
+            self._pool = cf.ProcessPoolExecutor(max_workers=self.n_workers, mp_context=ctx,
+                                                initializer=_share_cores, initargs=(threads,))
         return self._pool
 
     def map_unordered(self, fn: Callable[[T], R], items: Iterable[T]) -> Iterator[tuple[T, R]]:
