@@ -21,3 +21,16 @@ for label, key, i, unit in (("mean G1", "mean_G", 0, "m/s^2"), ("mean G2", "mean
     print(f"| {label} [{unit}] | " + " | ".join(cells) + f" | {paper[0]} | {paper[1]} |")
 print(f"\nd_opt = ({s['d_opt'][0]:.0f}, {s['d_opt'][1]:.0f}) N s/m, V = {s['V']:.3f} m/s, "
       f"stages {s['timings_s']['total']:.0f} s")
+if "init_mf" in s:
+    for key, label in (("init", "d_init"), ("opt", "d_opt")):
+        t, m = s[f"{key}_time"], s[f"{key}_mf"]
+        wt, wm = t["D_ci"][1] - t["D_ci"][0], m["D_ci"][1] - m["D_ci"][0]
+        print(f"multi-fidelity D at {label}: {m['D']:.3g} [{m['D_ci'][0]:.3g}, {m['D_ci'][1]:.3g}] with "
+              f"{m['n_samples']} time-domain + {m['n_extra']} frequency-path samples: interval {wt / wm:.2f}x "
+              f"narrower than the time path's alone ({wt:.3g} -> {wm:.3g}), variance reduction "
+              f"{m['D_variance_reduction']:.2f}, worth {m['D_n_equivalent']:.0f} time-domain runs")
+if s.get("sensitivity"):
+    for comp, groups in s["sensitivity"]["indices"].items():
+        top = sorted(groups.items(), key=lambda kv: -kv[1]["total"])[:3]
+        print(f"Sobol total indices of {comp}: " + ", ".join(
+            f"{g} {e['total']:.2f} [{e['total_ci'][0]:.2f}, {e['total_ci'][1]:.2f}]" for g, e in top))
