@@ -457,3 +457,26 @@ def test_a_case_from_a_users_module_on_dask_workers_gives_the_serial_numbers(tmp
     dask = run_study(build_case(validate_config(data), tmp_path), out=tmp_path / "dask", report=False).summary
     for key in ("d_opt", "init", "opt", "init_time", "opt_time", "robustness"):
         assert dask[key] == serial[key], key
+
+
+def test_three_design_variables_map_and_figure_slices(tmp_path):
+    # n_d = 3 on the general route: a 3 x 3 x 3 full-factorial map in study.nc over the three
+    # named dimensions, an optimum inside the box, and the figure of pairwise slices.
+    from robustmbs.study import make_figures
+
+    data = quarter_case()
+    data["design"] = {"variables": [
+        {"name": "damping", "init": 1500.0, "lower": 300.0, "upper": 5000.0,
+         "targets": [{"element": "suspension", "quantity": "damping"}]},
+        {"name": "spring_rate", "init": 22000.0, "lower": 10000.0, "upper": 60000.0,
+         "targets": [{"element": "suspension", "quantity": "stiffness"}]},
+        {"name": "tyre_damping", "init": 100.0, "lower": 10.0, "upper": 500.0,
+         "targets": [{"element": "tyre", "quantity": "damping"}]}]}
+    res = run_study(build_case(validate_config(data)), out=tmp_path / "out", report=False)
+    assert res.dataset["map_D"].dims == ("damping", "spring_rate", "tyre_damping")
+    assert res.dataset["map_D"].shape == (3, 3, 3)
+    lo, hi = np.array([300.0, 10000.0, 10.0]), np.array([5000.0, 60000.0, 500.0])
+    assert np.all(lo <= res.summary["d_opt"]) and np.all(res.summary["d_opt"] <= hi)
+    files = make_figures(tmp_path / "out", formats=("png",))
+    assert files["cost_map_slices"] and files["cost_map_slices"][0].is_file()
+    assert "fig6_cost_map" in files.skipped  # the 2-D map needs exactly two variables

@@ -494,6 +494,52 @@ def _fig6_cost_map(r: _Results) -> tuple[Figure, str]:
     return fig, cap
 
 
+def _cost_map_slices(r: _Results) -> tuple[Figure, str]:
+    """Three or more design variables: the cost map's full factorial cut through its best point,
+    one panel per pair of variables (the others held at the best point's values)."""
+    dv = design_variables(r.summary)
+    names = [v["name"] for v in dv]
+    if len(names) < 3:
+        raise _Skip(f"slices are drawn for three or more design variables, the study has {len(names)}")
+    if not r.has("map_D") or tuple(map(str, r.ds["map_D"].dims)) != tuple(names):
+        raise _Skip(f"`map_D` must be a map over {tuple(names)}")
+    D = np.asarray(r.ds["map_D"].values, dtype=float)
+    if not np.isfinite(D).any():
+        raise _Skip("the cost map holds no finite value")
+    # the grids are the variables map_<name> on each dimension (the dimensions have no coordinates)
+    grids = [np.asarray(r.ds[f"map_{n}"].values if r.has(f"map_{n}") else r.ds[n].values, dtype=float)
+             for n in names]
+    best = np.unravel_index(int(np.nanargmin(D)), D.shape)
+    pairs = [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))][:6]
+    fig, axes = _new_figure(ncols=min(3, len(pairs)), nrows=-(-len(pairs) // 3))
+    axes = np.atleast_1d(axes).ravel()
+    unit = r.units("map_D", "m$^2$/s$^4$")
+    d_init, d_opt = r.design("d_init"), r.design("d_opt")
+    for ax, (i, j) in zip(axes, pairs, strict=False):
+        idx = [slice(None) if k in (i, j) else best[k] for k in range(len(names))]
+        z = D[tuple(idx)]
+        zm = np.ma.masked_invalid(z.T)
+        lo, hi = float(zm.min()), float(zm.max())
+        if hi > lo:
+            cs = ax.contourf(grids[i], grids[j], zm, levels=MaxNLocator(nbins=12).tick_values(lo, hi), cmap="viridis")
+        else:
+            cs = ax.pcolormesh(grids[i], grids[j], zm, cmap="viridis", shading="nearest")
+        fig.colorbar(cs, ax=ax, label=f"D [{unit}]")
+        for d, style in ((d_init, {"marker": "o", "ms": 7, "mfc": "white", "mec": "k"}),
+                         (d_opt, {"marker": "*", "ms": 10, "mfc": "tab:red", "mec": "k"})):
+            if d is not None and d.size == len(names):
+                ax.plot(d[i], d[j], ls="none", **style)
+        ax.set_xlabel(_label(dv[i]))
+        ax.set_ylabel(_label(dv[j]))
+    for ax in axes[len(pairs):]:
+        ax.set_visible(False)
+    held = ", ".join(f"{names[k]} = {grids[k][best[k]]:.4g}" for k in range(len(names)))
+    cap = (f"The robust cost D over each pair of the {len(names)} design variables, the others held at the "
+           f"best point of the {' x '.join(str(g.size) for g in grids)} grid ({held}); circle: d_init, star: "
+           "d_opt (projected).")
+    return fig, cap
+
+
 def _cost_decomposition(r: _Results) -> tuple[Figure, str]:
     d3, d5, dims = _map_axes(r, "map_var")
     var = _map_field(r, "map_var", dims, d3, d5)
@@ -693,6 +739,8 @@ _SPECS: tuple[_Spec, ...] = (
           _fig4_acc_psd),
     _Spec("fig5_weighting", "Wk weighting", "Fig. 5", ("weight_f", "weight_wk"), _fig5_weighting),
     _Spec("fig6_cost_map", "Cost map", "Fig. 6", ("map_D",), _fig6_cost_map),
+    _Spec("cost_map_slices", "Cost map slices (three or more design variables)", None, ("map_D",),
+          _cost_map_slices),
     _Spec("cost_decomposition", "Cost decomposition", None, ("map_var", "map_bias2"),
           _cost_decomposition),
     _Spec("fig7_pdfs", "PDFs of the performance components", "Fig. 7", ("G_init", "G_opt"), _fig7_pdfs),
