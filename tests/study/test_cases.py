@@ -478,5 +478,5 @@ def test_three_design_variables_map_and_figure_slices(tmp_path):
     lo, hi = np.array([300.0, 10000.0, 10.0]), np.array([5000.0, 60000.0, 500.0])
     assert np.all(lo <= res.summary["d_opt"]) and np.all(res.summary["d_opt"] <= hi)
     files = make_figures(tmp_path / "out", formats=("png",))
-    assert files["cost_map_slices"] and files["cost_map_slices"][0].is_file()
-    assert "fig6_cost_map" in files.skipped  # the 2-D map needs exactly two variables
+    assert files["fig6_cost_map"] and files["fig6_cost_map"][0].is_file()
+    assert "pair of the 3 design variables" in files.captions["fig6_cost_map"]

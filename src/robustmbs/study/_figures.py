@@ -473,6 +473,8 @@ def _mark_designs(ax: Any, r: _Results, *, paper: bool = True) -> None:
 
 
 def _fig6_cost_map(r: _Results) -> tuple[Figure, str]:
+    if len(design_variables(r.summary)) >= 3:
+        return _cost_map_slices(r)
     d3, d5, dims = _map_axes(r)
     D = _map_field(r, "map_D", dims, d3, d5)
     fig, ax = _new_figure()
@@ -739,8 +741,6 @@ _SPECS: tuple[_Spec, ...] = (
           _fig4_acc_psd),
     _Spec("fig5_weighting", "Wk weighting", "Fig. 5", ("weight_f", "weight_wk"), _fig5_weighting),
     _Spec("fig6_cost_map", "Cost map", "Fig. 6", ("map_D",), _fig6_cost_map),
-    _Spec("cost_map_slices", "Cost map slices (three or more design variables)", None, ("map_D",),
-          _cost_map_slices),
     _Spec("cost_decomposition", "Cost decomposition", None, ("map_var", "map_bias2"),
           _cost_decomposition),
     _Spec("fig7_pdfs", "PDFs of the performance components", "Fig. 7", ("G_init", "G_opt"), _fig7_pdfs),
