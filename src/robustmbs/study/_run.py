@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import io
 import json
 import math
 import platform
@@ -844,8 +845,11 @@ def _write(folder: OutputFolder, summary: dict, ds: xr.Dataset) -> None:
     previous file) and recorded in the folder's manifest."""
     folder.write_text("summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
     _room_for(folder.path / "study.nc", int(ds.nbytes * 1.1) + (1 << 20))
-    with folder.atomic_path("study.nc") as tmp:
-        ds.to_netcdf(tmp, engine="h5netcdf")
+    # HDF5 writes into memory, the file is written by us: a full disk mid-write is then an
+    # ordinary OSError (HDF5's own clean-up after a failed file write could crash the process)
+    buf = io.BytesIO()
+    ds.to_netcdf(buf, engine="h5netcdf")
+    folder.write_bytes("study.nc", buf.getvalue())
     s = summary
     head = _HEAD + (_HEAD_MF if "init_mf" in s else [])
     names = ", ".join(f"{n} = {v:.4g}" for n, v in zip(s["design_names"], s["d_opt"], strict=True))
