@@ -149,3 +149,10 @@ def test_bad_study_file_lists_every_problem(tmp_path):
     for place in ("design.variables[0]", "design.variables[0].colour", "budget.map_grid"):
         assert place in res.output
     assert not (tmp_path / "out").exists()  # refused before anything runs
+
+
+def test_an_unreachable_dask_scheduler_is_one_message(tiny, tmp_path):
+    res = runner.invoke(app, ["study", str(tiny), "--out", str(tmp_path / "out"), "--executor", "dask",
+                              "--scheduler", "tcp://127.0.0.1:9", "--no-compile-ahead"])
+    assert res.exit_code == 2, res.output
+    assert "could not be reached" in res.output and "Traceback" not in res.output

@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from robustmbs.errors import InputError
+from robustmbs.errors import InputError, SimulationError
 
 __all__ = ["app", "main"]
 
@@ -196,7 +196,7 @@ def study(
             if compile_ahead:
                 _compile_ahead(case, progress)
             res = run_study(case, out=out, resume=resume, progress=progress, report=report)
-    except InputError as err:
+    except (InputError, SimulationError) as err:
         _fail(err)
         return
     s = res.summary
@@ -232,7 +232,7 @@ def simulate(
     try:
         case = _case(_config(study_file), study_file)
         run = simulate_design(case, _design(design), speed=speed)
-    except InputError as err:
+    except (InputError, SimulationError) as err:
         _fail(err)
         return
     speed_txt = "" if run.speed is None else f", V = {run.speed:.3f} m/s"
@@ -271,7 +271,7 @@ def propagate(
     try:
         case = _case(_config(study_file, seed=seed, executor=executor, workers=workers), study_file)
         res = _propagate(case, _design(design), n_samples=samples, solver=solver, speed=speed)  # type: ignore[arg-type]
-    except InputError as err:
+    except (InputError, SimulationError) as err:
         _fail(err)
         return
     c = res.cost
@@ -300,7 +300,7 @@ def optimize(
     try:
         case = _case(_config(study_file, seed=seed, samples=samples, executor="serial"), study_file)
         res = optimize_design(case, speed=speed)
-    except InputError as err:
+    except (InputError, SimulationError) as err:
         _fail(err)
         return
     r = res.design
@@ -322,7 +322,7 @@ def robustness(
     try:
         case = _case(_config(study_file, seed=seed), study_file)
         r = robustness_study(case, speed=speed)
-    except InputError as err:
+    except (InputError, SimulationError) as err:
         _fail(err)
         return
     t = Table(title="robustness to the uncertainty level")
@@ -348,7 +348,7 @@ def sensitivity(
     try:
         case = _case(_config(study_file), study_file)
         res = _sensitivity(case, _design(design), n=samples, speed=speed)
-    except InputError as err:
+    except (InputError, SimulationError) as err:
         _fail(err)
         return
     d = res.as_dict(case.performance_names)
@@ -383,7 +383,7 @@ def show(
                 df.to_csv(csv)
             _out.print(df.to_string(max_rows=40, max_cols=12))
             return
-    except InputError as err:
+    except (InputError, SimulationError) as err:
         _fail(err)
         return
     _out.print_json(data={"name": s.name, "V": s.V, "design_names": s.design_names, "d_init": s.d_init,
