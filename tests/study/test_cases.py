@@ -480,3 +480,52 @@ def test_three_design_variables_map_and_figure_slices(tmp_path):
     files = make_figures(tmp_path / "out", formats=("png",))
     assert files["fig6_cost_map"] and files["fig6_cost_map"][0].is_file()
     assert "pair of the 3 design variables" in files.captions["fig6_cost_map"]
+
+
+def test_correlated_inputs_from_a_psd_matrix(tmp_path):
+    # References: (1) the frequency path's mixing is a root of the inputs' PSD matrix,
+    # L L^T = S at every node (1e-12); (2) fully coherent inputs (S_ab = S_aa = S_bb) are the
+    # same path in the time domain (to rounding); (3) a co-spectrum that S cannot have is refused.
+    from robustmbs.study._case_frequency import mixing
+    from robustmbs.study._case_time import excitation_signals, time_record
+
+    (tmp_path / "two_tables.py").write_text(textwrap.dedent('''
+        import numpy as np
+        from robustmbs import multibody as mb
+
+        def rig():
+            m = mb.Model(gravity=(0, 0, -9.81), name="box on two tables")
+            box = m.add_body("box", 50.0, np.eye(3), (0, 0, 0.3))
+            m.add_joint(mb.Prismatic(m.ground, box, (0, 0, 0.3), (0, 0, 1), name="box_guide"))
+            for k, x in (("a", -0.5), ("b", 0.5)):
+                t = m.add_body(f"table_{k}", 0.0, position=(x, 0, 0))
+                m.add_joint(mb.Prismatic(m.ground, t, (x, 0, 0), (0, 0, 1), name=f"guide_{k}"))
+                m.add_joint(mb.Driving(m.ground, t, (x, 0, 0), (0, 0, 1), k, name=f"drive_{k}"))
+                m.add_force(mb.SpringDamper(t, (x, 0, 0), box, (x, 0, 0.3), stiffness=1e4, damping=100.0,
+                                            name=f"isolator_{k}"))
+            return m
+    '''))
+    data = quarter_case(model={"factory": "two_tables:rig"})
+    data["uncertainty"] = {"bodies": {"box": {"mass_cov": 0.1}}}
+    f_tab = [1.0, 10.0, 40.0]
+    data["excitation"] = {"kind": "psd", "inputs": ["a", "b"], "f": f_tab, "psd": [[1e-8, 2e-8, 1e-8],
+                                                                                   [1e-8, 2e-8, 1e-8]],
+                          "cross": [{"inputs": ["a", "b"], "psd": [1e-8, 2e-8, 1e-8]}]}
+    data["design"] = {"variables": [{"name": "c", "init": 100.0, "lower": 10.0, "upper": 1000.0,
+                                     "targets": [{"element": "isolator_*", "quantity": "damping"}]}]}
+    data["performance"] = [{"name": "box_acc", "body": "box", "weighting": "none"}]
+    case = build_case(validate_config(data), tmp_path)
+    f = np.geomspace(1.0, 40.0, 30)
+    L = mixing(case, f, None)
+    S = np.einsum("fut,fvt->fuv", L, L.conj()).real
+    s = np.interp(f, f_tab, [1e-8, 2e-8, 1e-8])
+    np.testing.assert_allclose(S, s[:, None, None] * np.ones((1, 2, 2)), rtol=1e-12, atol=1e-22)
+    u = excitation_signals(case, None, time_record(case.config), [0, 1])
+    np.testing.assert_allclose(u[:, 0], u[:, 1], rtol=0, atol=1e-12 * np.abs(u).max())
+    assert np.std(u[:, 0]) > 0
+    # the study runs on it, both paths
+    s = run_study(case, out=tmp_path / "out", report=False).summary
+    assert np.all(np.isfinite(s["opt"]["mean_G"])) and s["opt_time"]["n_failed"] == 0
+    data["excitation"]["cross"] = [{"inputs": ["a", "b"], "psd": [3e-8, 2e-8, 1e-8]}]
+    with pytest.raises(InputError, match=r"not positive semi-definite at f = \[1.0\] Hz"):
+        build_case(validate_config(data), tmp_path)

@@ -176,6 +176,18 @@ class Excitation:
     road: IsoRoad | None = None
     f: np.ndarray | None = None
     psd: np.ndarray | None = None
+    matrix: np.ndarray | None = None
+
+    def factor(self, f: np.ndarray) -> np.ndarray:
+        """A square root ``L(f)`` of the inputs' PSD matrix, ``S = L L^T`` (n_f, n_tracks,
+        n_tracks), the matrix interpolated linearly on the table and zero outside it (kind
+        'psd' with cross-spectra; the eigen-decomposition's root, exact for a semi-definite S)."""
+        assert self.matrix is not None and self.f is not None
+        S = np.stack([[np.interp(f, self.f, self.matrix[a, b], left=0.0, right=0.0)
+                       for b in range(self.n_tracks)] for a in range(self.n_tracks)])
+        S = np.moveaxis(S, -1, 0)  # (n_f, n, n)
+        lam, V = np.linalg.eigh(S)
+        return V * np.sqrt(np.maximum(lam, 0.0))[:, None, :]
 
     @property
     def band(self) -> tuple[float, float] | None:
@@ -662,11 +674,25 @@ def _excitation(config: CaseConfig, asm: mb.Assembly, model: mb.Model, pc: Probl
     road = f = psd = None
     if e.kind == "iso8608":
         road = IsoRoad(e.road_class, n_band=tuple(e.spatial_band))
-    else:
+    matrix = None
+    if e.kind != "iso8608":
         f = np.asarray(e.f, float)
         psd = np.asarray(e.psd_rows(), float)
+        if e.cross:
+            names = list(e.inputs)
+            matrix = np.zeros((len(names), len(names), f.size))
+            for t in range(len(names)):
+                matrix[t, t] = psd[t]
+            for c in e.cross:
+                a, b = names.index(c.inputs[0]), names.index(c.inputs[1])
+                matrix[a, b] = matrix[b, a] = np.asarray(c.psd, float)
+            lam = np.linalg.eigvalsh(np.moveaxis(matrix, -1, 0))
+            bad = np.flatnonzero(lam[:, 0] < -1e-9 * np.maximum(lam[:, -1], 1e-300))
+            if bad.size:
+                pc.add(f"`excitation.cross`: the inputs' PSD matrix is not positive semi-definite at f = "
+                       f"{f[bad].tolist()} Hz (a co-spectrum larger than the PSDs allow, |S_ab|^2 <= S_aa S_bb)")
     return Excitation(e.kind, tuple(asm.driver_names), tuple(n or "" for n in inputs), tuple(track),
-                      tuple(distance), len(groups), road, f, psd)
+                      tuple(distance), len(groups), road, f, psd, matrix)
 
 
 @functools.lru_cache(maxsize=8)

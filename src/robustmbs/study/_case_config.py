@@ -160,6 +160,22 @@ class CalibrationConfig(_Section):
         return self
 
 
+class CrossSpectrumConfig(_Section):
+    """The (real) co-spectral density of two inputs of a PSD excitation on the table's ``f``:
+    ``S_ab(f)`` [unit^2/Hz]; the inputs' PSD matrix must stay positive semi-definite."""
+
+    inputs: tuple[str, str]
+    psd: tuple[float, ...] = Field(min_length=2)
+
+    @model_validator(mode="after")
+    def _distinct(self) -> CrossSpectrumConfig:
+        if self.inputs[0] == self.inputs[1]:
+            raise ValueError(f"`inputs` must be two different inputs, got {list(self.inputs)}")
+        if not all(np.isfinite(x) for x in self.psd):
+            raise ValueError("`psd` must be finite")
+        return self
+
+
 class ExcitationConfig(_Section):
     """The excitation: an ISO 8608 road on tracks of inputs, or tabulated PSDs on inputs.
 
@@ -181,6 +197,7 @@ class ExcitationConfig(_Section):
     inputs: tuple[str, ...] | None = None
     f: tuple[NonNegativeFloat, ...] | None = None
     psd: tuple[NonNegativeFloat, ...] | tuple[tuple[NonNegativeFloat, ...], ...] | None = None
+    cross: tuple[CrossSpectrumConfig, ...] = ()
 
     @model_validator(mode="after")
     def _consistent(self) -> ExcitationConfig:
@@ -198,6 +215,8 @@ class ExcitationConfig(_Section):
         else:
             if self.tracks is not None:
                 problems.append("`tracks` belongs to kind = 'iso8608'; a PSD excitation uses `inputs`")
+        if self.kind == "iso8608" and self.cross:
+            problems.append("`cross` belongs to kind = 'psd'")
             if self.speed == "calibrate" or self.calibration is not None:
                 problems.append("a PSD excitation has no speed to calibrate")
             if not self.inputs:
@@ -213,6 +232,14 @@ class ExcitationConfig(_Section):
                 if len(rows) not in (1, n_in):
                     problems.append(f"`psd` must be one row (every input) or one row per input ({n_in}), "
                                     f"got {len(rows)} rows")
+                for i, c in enumerate(self.cross):
+                    if len(c.psd) != len(f):
+                        problems.append(f"`cross[{i}].psd` must have one value per frequency ({len(f)}), got "
+                                        f"{len(c.psd)}")
+                    unknown = [x for x in c.inputs if x not in (self.inputs or ())]
+                    if unknown:
+                        problems.append(f"`cross[{i}].inputs` {unknown} are not among `inputs` "
+                                        f"{list(self.inputs or ())}")
                 for r, row in enumerate(rows):
                     if len(row) != len(f):
                         problems.append(f"`psd` row {r} must have one value per frequency ({len(f)}), got {len(row)}")

@@ -95,6 +95,12 @@ def mixing(case: Case, f: np.ndarray, speed: float | None) -> np.ndarray:
     PSD (kind 'psd'); drivers without an input name are not excited (zero rows)."""
     ex = case.excitation
     L = np.zeros((f.size, len(ex.drivers), max(ex.n_tracks, 1)), dtype=complex)
+    if ex.matrix is not None:  # correlated inputs: each driver its input's row of a root of S(f)
+        root = ex.factor(f)
+        for u, t in enumerate(ex.track):
+            if t >= 0:
+                L[:, u, :] = root[:, t, :]
+        return L
     for u, (t, dist) in enumerate(zip(ex.track, ex.delay_distance, strict=True)):
         if t < 0:
             continue

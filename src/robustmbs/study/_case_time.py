@@ -90,11 +90,31 @@ def excitation_signals(case: Case, speed: float | None, rec: TimeRecord, indices
     t = np.arange(rec.n_t) * rec.dt
     fade = np.sin(np.pi * np.minimum(t / rec.fade_in, 1.0) / 2.0) ** 2 if rec.fade_in > 0 else 1.0
     rngs = [sample_generator(case.config.seed, int(i), "excitation") for i in indices]
-    paths = [synthesize((ex.f, ex.psd[k]), dt=rec.dt, n=rec.n_t, rng=rngs) for k in range(ex.n_tracks)]
+    if ex.matrix is None:
+        paths = [np.atleast_2d(synthesize((ex.f, ex.psd[k]), dt=rec.dt, n=rec.n_t, rng=rngs))
+                 for k in range(ex.n_tracks)]
+    else:
+        paths = list(np.moveaxis(_correlated(ex, rec, rngs), 1, 0))
     for u, tk in enumerate(ex.track):
         if tk >= 0:
-            out[:, u] = np.atleast_2d(paths[tk]) * fade
+            out[:, u] = paths[tk] * fade
     return out
+
+
+def _correlated(ex: Any, rec: TimeRecord, rngs: list) -> np.ndarray:
+    """Correlated stationary Gaussian inputs (n, n_tracks, n_t) of PSD matrix S(f): the spectral
+    representation with each harmonic's independent complex Gaussian coefficients mixed by a
+    root of S (``S = L L^T``), so that every cross-spectrum is S's; the same grid and
+    conventions as :func:`robustmbs.stochastic.synthesize`."""
+    import scipy.fft
+
+    from robustmbs.stochastic._process import _harmonic_series, _unit_coefficients, synthesis_frequencies
+
+    n_fft = scipy.fft.next_fast_len(max(rec.n_t, 3), real=True)
+    fk = synthesis_frequencies(dt=rec.dt, n_fft=n_fft)
+    z = _unit_coefficients(rngs, n_series=ex.n_tracks, n_components=fk.size, method="random_amplitude")
+    zc = np.einsum("kut,ntk->nuk", ex.factor(fk), z)
+    return _harmonic_series(np.full(fk.size, np.sqrt(fk[0])), zc, n_fft=n_fft, n=rec.n_t, dt=rec.dt)
 
 
 def _signals(case: Case, res: Any, params: mb.Parameters) -> np.ndarray:
