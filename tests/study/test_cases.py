@@ -529,3 +529,37 @@ def test_correlated_inputs_from_a_psd_matrix(tmp_path):
     data["excitation"]["cross"] = [{"inputs": ["a", "b"], "psd": [3e-8, 2e-8, 1e-8]}]
     with pytest.raises(InputError, match=r"not positive semi-definite at f = \[1.0\] Hz"):
         build_case(validate_config(data), tmp_path)
+
+
+def test_a_harmonic_input_beside_the_road():
+    # References: (1) the frequency path adds the line's power W(f)^2 |H(f)|^2 A^2 / 2 with H the
+    # quarter car's closed-form sprung acceleration per road displacement (1e-7: the
+    # linearisation); (2) the time path with the line alone gives it as the periodogram's G^2
+    # (within 2 %: the Hann window spreads the line over neighbouring bins, all in the band).
+    from robustmbs.comfort import weighting
+    from robustmbs.study._case_time import time_run
+
+    base = quarter_case()
+    base["performance"] = base["performance"][:1]
+    base["uncertainty"] = {}
+    with_line = dict(base)
+    with_line["excitation"] = {**base["excitation"],
+                               "harmonics": [{"input": "road", "frequency": 3.0, "amplitude": 2e-3, "phase": 0.4}]}
+    G2 = []
+    for data in (base, with_line):
+        case = build_case(validate_config(data))
+        prob = CaseProblem(case, speed=20.0, bank=lambda lv, c=case: bank_of(c, 1, 0.0), n_samples=1)
+        G2.append(prob.performance(case.d_init, 0.0)[0][0, 0] ** 2)
+    h = quarter_car_frf(np.array([3.0]), ms=300.0, mu=40.0, ks=22000.0, cs=1500.0, kt=190000.0, ct=0.0)["as"][0]
+    line = weighting(np.array([3.0]), "Wk")[0] ** 2 * abs(h) ** 2 * 2e-3**2 / 2
+    assert G2[1] - G2[0] == pytest.approx(line, rel=1e-7)
+    # the time path with the line alone (a negligible stationary part): the periodogram's G^2
+    alone = dict(base)
+    alone["excitation"] = {"kind": "psd", "inputs": ["road"], "f": [0.5, 80.0], "psd": [1e-30, 1e-30],
+                           "harmonics": with_line["excitation"]["harmonics"]}
+    Gt = time_run(build_case(validate_config(alone)), [(1500.0,)], None, 0.0, [0])["G"][0, 0, 0] ** 2
+    assert Gt == pytest.approx(line, rel=0.02)
+    bad = dict(with_line)
+    bad["excitation"] = {**base["excitation"], "harmonics": [{"input": "roadd", "frequency": 3.0, "amplitude": 1e-3}]}
+    with pytest.raises(InputError, match=r"`excitation.harmonics\[0\].input`: 'roadd' is not an input"):
+        build_case(validate_config(bad))

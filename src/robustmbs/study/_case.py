@@ -177,6 +177,8 @@ class Excitation:
     f: np.ndarray | None = None
     psd: np.ndarray | None = None
     matrix: np.ndarray | None = None
+    #: deterministic harmonic inputs: (input, frequency [Hz], amplitude, phase [rad])
+    harmonics: tuple[tuple[str, float, float, float], ...] = ()
 
     def factor(self, f: np.ndarray) -> np.ndarray:
         """A square root ``L(f)`` of the inputs' PSD matrix, ``S = L L^T`` (n_f, n_tracks,
@@ -691,8 +693,15 @@ def _excitation(config: CaseConfig, asm: mb.Assembly, model: mb.Model, pc: Probl
             if bad.size:
                 pc.add(f"`excitation.cross`: the inputs' PSD matrix is not positive semi-definite at f = "
                        f"{f[bad].tolist()} Hz (a co-spectrum larger than the PSDs allow, |S_ab|^2 <= S_aa S_bb)")
+    harmonics = []
+    for i, hcfg in enumerate(e.harmonics):
+        if hcfg.input not in named:
+            pc.add(f"`excitation.harmonics[{i}].input`: {hcfg.input!r} is not an input of the model; its inputs: "
+                   f"{sorted(set(named))}")
+        else:
+            harmonics.append((hcfg.input, hcfg.frequency, hcfg.amplitude, hcfg.phase))
     return Excitation(e.kind, tuple(asm.driver_names), tuple(n or "" for n in inputs), tuple(track),
-                      tuple(distance), len(groups), road, f, psd, matrix)
+                      tuple(distance), len(groups), road, f, psd, matrix, tuple(harmonics))
 
 
 @functools.lru_cache(maxsize=8)

@@ -176,6 +176,16 @@ class CrossSpectrumConfig(_Section):
         return self
 
 
+class HarmonicConfig(_Section):
+    """A deterministic harmonic input ``A cos(2 pi f t + phase)`` added to a model input (an
+    unbalance, a pump's pulsation) beside the stationary excitation."""
+
+    input: str
+    frequency: PositiveFloat
+    amplitude: PositiveFloat
+    phase: float = Field(default=0.0, allow_inf_nan=False)
+
+
 class ExcitationConfig(_Section):
     """The excitation: an ISO 8608 road on tracks of inputs, or tabulated PSDs on inputs.
 
@@ -198,6 +208,7 @@ class ExcitationConfig(_Section):
     f: tuple[NonNegativeFloat, ...] | None = None
     psd: tuple[NonNegativeFloat, ...] | tuple[tuple[NonNegativeFloat, ...], ...] | None = None
     cross: tuple[CrossSpectrumConfig, ...] = ()
+    harmonics: tuple[HarmonicConfig, ...] = ()
 
     @model_validator(mode="after")
     def _consistent(self) -> ExcitationConfig:

@@ -153,7 +153,36 @@ def rules(case: Case, speed: float | None, base: tuple[np.ndarray, np.ndarray] |
         if power:
             w = w * (2.0 * np.pi * f) ** (-2.0 * power)
         out.append((np.array(ks), f, w, mixing(case, f, speed)))
+        lines = _line_rule(case, o, power, band or default)
+        if lines is not None:
+            out.append((np.array(ks), *lines))
     return out
+
+
+def _line_rule(case: Case, o: Any, power: int, band: tuple[float, float]
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The harmonic inputs' spectral lines as an Eq. (7) "rule": one node per line frequency in
+    the band, weight W(f)^2 (2 pi f)^(-2 power), mixing the lines' complex amplitudes
+    ``A e^{i phi} / sqrt(2)`` (the mean power of ``A cos(w t + phi)`` is ``A^2 / 2``; lines of
+    one frequency on several inputs add coherently)."""
+    h = case.excitation.harmonics
+    if not h:
+        return None
+    freqs = sorted({x[1] for x in h if band[0] <= x[1] <= band[1]})
+    if not freqs:
+        return None
+    f = np.asarray(freqs, float)
+    L = np.zeros((f.size, len(case.excitation.drivers), 1), dtype=complex)
+    for u_name, fl, amp, phase in h:
+        if band[0] <= fl <= band[1]:
+            j = freqs.index(fl)
+            for u, name in enumerate(case.excitation.inputs):
+                if name == u_name:
+                    L[j, u, 0] += amp * np.exp(1j * phase) / np.sqrt(2.0)
+    w = o.magnitude(f) ** 2
+    if power:
+        w = w * (2.0 * np.pi * f) ** (-2.0 * power)
+    return f, w, L
 
 
 # -- linearisation --------------------------------------------------------------------------------
@@ -391,12 +420,12 @@ class CaseProblem:
         return C, Dv
 
     def _power(self, M, C, K, B, Dz, Dv, D) -> tuple[np.ndarray, np.ndarray]:
-        power = np.empty((M.shape[0], self.case.n_g))
+        power = np.zeros((M.shape[0], self.case.n_g))
         stable = np.ones(M.shape[0], dtype=bool)
         for ks, f, w, L in self.rules:
             r = weighted_output_power(M, C, K, B, _rows_of(Dz, ks, 1), _rows_of(Dv, ks, 1), _rows_of(D, ks, 2),
                                       f, w, L, threads=self.threads)
-            power[:, ks] = r.power
+            power[:, ks] += r.power  # a group may have several rules (the stationary part, harmonics)
             stable &= ~r.unstable
         return power, stable
 
@@ -427,7 +456,7 @@ class CaseProblem:
         dd = np.zeros((S, self.case.n_d))
         dd[:, 1:] = rest - d_ref[1:]
         C, Dv = self._model_at(sub, np.arange(S), dd)
-        power = np.empty((d0s.size, S, self.case.n_g))
+        power = np.zeros((d0s.size, S, self.case.n_g))
         stable = np.ones(S, dtype=bool)
         for gi, (ks, f, w, L) in enumerate(self.rules):
             key = (float(level), samples.start, samples.stop, gi)
@@ -437,7 +466,7 @@ class CaseProblem:
                                     threads=self.threads)
             self._factors[key] = fam.factors
             r = fam.power(d0s - d_ref[0])
-            power[:, :, ks] = np.swapaxes(r.power, 0, 1)
+            power[:, :, ks] += np.swapaxes(r.power, 0, 1)
             stable &= ~r.unstable
         return power, np.broadcast_to(stable, (d0s.size, S))
 
@@ -628,10 +657,10 @@ class CaseLine:
             raise InputError(f"`d0s` must be a 1-D array of finite values, got {d0s!r}")
         p = self.problem
         p.n_evaluations += d0.size
-        power = np.empty((d0.size, self._good.size, p.case.n_g))
+        power = np.zeros((d0.size, self._good.size, p.case.n_g))
         stable = np.ones((d0.size, self._good.size), dtype=bool)
         for ks, fam in self._families:
             r = fam.power(d0 - self._d0_ref)
-            power[:, :, ks] = np.swapaxes(r.power, 0, 1)
+            power[:, :, ks] += np.swapaxes(r.power, 0, 1)
             stable &= ~r.unstable[None, :]
         return p._finish(self.level, power, stable, self._good, self._n)

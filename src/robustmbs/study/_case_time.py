@@ -67,6 +67,20 @@ def excitation_signals(case: Case, speed: float | None, rec: TimeRecord, indices
     excitation: each input an independent stationary Gaussian process of its PSD
     (``synthesize``). A raised-cosine fade-in starts the run from the flat equilibrium.
     """
+    out = _stationary(case, speed, rec, indices)
+    ex = case.excitation
+    if ex.harmonics:
+        t = np.arange(rec.n_t) * rec.dt
+        fade = np.sin(np.pi * np.minimum(t / rec.fade_in, 1.0) / 2.0) ** 2 if rec.fade_in > 0 else 1.0
+        for name, fl, amp, phase in ex.harmonics:
+            for u, inp in enumerate(ex.inputs):
+                if inp == name:
+                    out[:, u] += amp * np.cos(2.0 * np.pi * fl * t + phase) * fade
+    return out
+
+
+def _stationary(case: Case, speed: float | None, rec: TimeRecord, indices: Sequence[int]) -> np.ndarray:
+    """The stationary Gaussian part of the drivers' values (n, n_u, n_t)."""
     ex = case.excitation
     n, nu = len(indices), len(ex.drivers)
     out = np.zeros((n, nu, rec.n_t))
