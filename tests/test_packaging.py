@@ -86,10 +86,12 @@ def test_wheel_installs_into_a_fresh_venv_and_runs(dist, tmp_path):
     where = _run([str(py), "-c", "import robustmbs; print(robustmbs.__file__)"], cwd=tmp_path, env=env).strip()
     assert Path(where).is_relative_to(purelib), where  # the wheel's copy, not the working tree
     # a tiny command that reads the packaged reference study and a results directory
+    # (the reference study's own summary, docs/reference-study: a summary of this version)
     (tmp_path / "res").mkdir()
-    (tmp_path / "res" / "summary.json").write_text(json.dumps({"V": 6.122, "d_opt": [532.0, 586.0]}))
+    summary = json.loads((Path(__file__).parents[1] / "docs" / "reference-study" / "summary.json").read_text("utf-8"))
+    (tmp_path / "res" / "summary.json").write_text(json.dumps(summary), encoding="utf-8")
     shown = _run([exe, "show", str(tmp_path / "res")], cwd=tmp_path, env=env)
-    assert "6.122" in shown and "532" in shown
+    assert f"{summary['V']:.3f}"[:5] in shown and str(int(summary["d_opt"][0])) in shown
     cfg = _run([str(py), "-c", "from robustmbs.study import load_config; c = load_config(None); print(c.seed)"],
                cwd=tmp_path, env=env)
     assert cfg.strip().isdigit()
