@@ -176,7 +176,8 @@ def study(
     scheduler: Scheduler = None,
     resume: Annotated[bool, typer.Option("--resume", help="Reuse the samples stored in OUT/samples.")] = False,
     full: Annotated[bool, typer.Option("--full", help="The paper-scale budget: 21 x 21 x 500 map, 2000 samples "
-                                       "at Table 1 (about 70 s on 2 cores for the reference study).")] = False,
+                                       "at Table 1, Sobol indices from 256 rows (about 2.5 minutes of stages "
+                                       "on 2 cores for the reference study).")] = False,
     report: Annotated[bool, typer.Option(help="Draw the figures and write report.html.")] = True,
     compile_ahead: Annotated[bool, typer.Option(help="On a first run (numba cache empty), compile the kernels "
                                                 "first, the time and the frequency path in parallel processes.")]
