@@ -452,6 +452,23 @@ def _driver_of(model: mb.Model, body: Any) -> Any:
     return None
 
 
+def _claimed(table: dict, names: list[str], what: str, pc: ProblemCollector) -> Iterator[tuple[str, Any, str]]:
+    """``(pattern, law, name)`` for every name each pattern of an uncertainty table matches; a
+    pattern that matches nothing, and a name two patterns match, are problems."""
+    owner: dict[str, str] = {}
+    section = f"uncertainty.{'bodies' if what == 'body' else what + 's'}"
+    for pattern, law in table.items():
+        hits = _matches(pattern, names)
+        if not hits:
+            pc.add(_no_match(what, f"{section}.{pattern}", pattern, names))
+        for name in hits:
+            if name in owner:
+                pc.add(f"`{section}`: {what} {name!r} is matched by both {owner[name]!r} and {pattern!r}")
+                continue
+            owner[name] = pattern
+            yield pattern, law, name
+
+
 def _laws(config: CaseConfig, asm: mb.Assembly, model: mb.Model, pc: ProblemCollector) -> list[tuple]:
     """The random laws of X^f, in germ order: bodies, elements, joints (each table in its
     order, the model's order within a pattern); a zero hyperparameter adds no random input."""
@@ -459,102 +476,75 @@ def _laws(config: CaseConfig, asm: mb.Assembly, model: mb.Model, pc: ProblemColl
     params = asm.parameters(1)
     laws: list[tuple] = []
     dynamic = list(asm.body_names[: asm.n_dynamic])
-    owner: dict[str, str] = {}
-    for pattern, law in u.bodies.items():
-        hits = _matches(pattern, dynamic)
-        if not hits:
-            pc.add(_no_match("body", f"uncertainty.bodies.{pattern}", pattern, dynamic))
-        for name in hits:
-            if name in owner:
-                pc.add(f"`uncertainty.bodies`: body {name!r} is matched by both {owner[name]!r} and {pattern!r}")
-                continue
-            owner[name] = pattern
-            if law.mass_cov == 0 and law.inertia_dispersion == 0 and not any(law.com_halfwidth):
-                continue
-            k = asm.body_index(name)
-            rb = RandomRigidBody(float(params.mass[0, k]), np.zeros(3), params.inertia[0, k],
-                                 mass_cov=law.mass_cov, com_halfwidth=np.asarray(law.com_halfwidth),
-                                 inertia_dispersion=law.inertia_dispersion)
-            laws.append(("body", name, name, rb))
+    for _pattern, law, name in _claimed(u.bodies, dynamic, "body", pc):
+        if law.mass_cov == 0 and law.inertia_dispersion == 0 and not any(law.com_halfwidth):
+            continue
+        k = asm.body_index(name)
+        rb = RandomRigidBody(float(params.mass[0, k]), np.zeros(3), params.inertia[0, k],
+                             mass_cov=law.mass_cov, com_halfwidth=np.asarray(law.com_halfwidth),
+                             inertia_dispersion=law.inertia_dispersion)
+        laws.append(("body", name, name, rb))
     elements = [f.name for f in model.forces]
-    owner = {}
-    for pattern, law in u.elements.items():
-        hits = _matches(pattern, elements)
-        if not hits:
-            pc.add(_no_match("element", f"uncertainty.elements.{pattern}", pattern, elements))
-        for name in hits:
-            if name in owner:
-                pc.add(f"`uncertainty.elements`: element {name!r} is matched by both {owner[name]!r} and {pattern!r}")
+    for pattern, law, name in _claimed(u.elements, elements, "element", pc):
+        kind, k = asm.element_index(name)
+        where = f"uncertainty.elements.{pattern}"
+        wrong = [key for key, applies in (
+            ("stiffness_cov", kind in ("spring", "cartesian")), ("damping_cov", kind in ("spring", "cartesian")),
+            ("stiffness_dispersion", kind == "bushing"), ("damping_dispersion", kind == "bushing"),
+            ("friction_cov", kind == "friction")) if getattr(law, key) and not applies]
+        if wrong:
+            pc.add(f"`{where}`: {name!r} is a {kind} element; {wrong} do not apply to it (stiffness_cov, "
+                   "damping_cov: spring-dampers and three-axis spring-dampers; stiffness_dispersion, "
+                   "damping_dispersion: bushings; friction_cov: joint friction)")
+            continue
+        if kind == "bushing":
+            for quantity in ("stiffness", "damping"):
+                delta = getattr(law, f"{quantity}_dispersion")
+                mean = params.bushing[quantity][0, k]
+                if delta > 0 and np.any(mean):
+                    if np.min(np.linalg.eigvalsh(mean)) <= 0:
+                        pc.add(f"`{where}.{quantity}_dispersion`: the {quantity} matrix of bushing {name!r} is "
+                               "not positive definite: an SG+ random matrix needs a positive-definite mean")
+                        continue
+                    laws.append(("element", f"{quantity}_{name}", (name, kind, k, None, quantity),
+                                 RandomPositiveDefiniteMatrix(mean, dispersion=delta)))
+            continue
+        if kind == "friction":
+            mean = float(params.friction["mu"][0, k])
+            if law.friction_cov > 0 and mean > 0:
+                laws.append(("element", f"mu_{name}", (name, kind, k, None, "mu"),
+                             Gamma(mean=mean, cov=law.friction_cov)))
+            continue
+        if kind not in ("spring", "cartesian"):
+            continue
+        table = params.spring if kind == "spring" else params.cartesian
+        if kind == "spring":
+            if law.components is not None:
+                pc.add(f"`uncertainty.elements.{pattern}.components`: spring-damper {name!r} has one value; "
+                       "leave `components` out")
                 continue
-            owner[name] = pattern
-            kind, k = asm.element_index(name)
-            where = f"uncertainty.elements.{pattern}"
-            wrong = [key for key, applies in (
-                ("stiffness_cov", kind in ("spring", "cartesian")), ("damping_cov", kind in ("spring", "cartesian")),
-                ("stiffness_dispersion", kind == "bushing"), ("damping_dispersion", kind == "bushing"),
-                ("friction_cov", kind == "friction")) if getattr(law, key) and not applies]
-            if wrong:
-                pc.add(f"`{where}`: {name!r} is a {kind} element; {wrong} do not apply to it (stiffness_cov, "
-                       "damping_cov: spring-dampers and three-axis spring-dampers; stiffness_dispersion, "
-                       "damping_dispersion: bushings; friction_cov: joint friction)")
-                continue
-            if kind == "bushing":
-                for quantity in ("stiffness", "damping"):
-                    delta = getattr(law, f"{quantity}_dispersion")
-                    mean = params.bushing[quantity][0, k]
-                    if delta > 0 and np.any(mean):
-                        if np.min(np.linalg.eigvalsh(mean)) <= 0:
-                            pc.add(f"`{where}.{quantity}_dispersion`: the {quantity} matrix of bushing {name!r} is "
-                                   "not positive definite: an SG+ random matrix needs a positive-definite mean")
-                            continue
-                        laws.append(("element", f"{quantity}_{name}", (name, kind, k, None, quantity),
-                                     RandomPositiveDefiniteMatrix(mean, dispersion=delta)))
-                continue
-            if kind == "friction":
-                mean = float(params.friction["mu"][0, k])
-                if law.friction_cov > 0 and mean > 0:
-                    laws.append(("element", f"mu_{name}", (name, kind, k, None, "mu"),
-                                 Gamma(mean=mean, cov=law.friction_cov)))
-                continue
-            if kind not in ("spring", "cartesian"):
-                continue
-            table = params.spring if kind == "spring" else params.cartesian
-            if kind == "spring":
-                if law.components is not None:
-                    pc.add(f"`uncertainty.elements.{pattern}.components`: spring-damper {name!r} has one value; "
-                           "leave `components` out")
-                    continue
-                comps: tuple[int | None, ...] = (None,)
-            else:
-                comps = tuple(law.components) if law.components is not None else (0, 1, 2)
-            for c in comps:
-                for quantity, cov in (("stiffness", law.stiffness_cov), ("damping", law.damping_cov)):
-                    mean = float(table[quantity][0, k] if c is None else table[quantity][0, k, c])
-                    if cov > 0 and mean > 0:  # a zero value (a free direction) stays zero
-                        germ = f"{quantity}{'' if c is None else 'xyz'[c]}_{name}"
-                        laws.append(("element", germ, (name, kind, k, c, quantity), Gamma(mean=mean, cov=cov)))
+            comps: tuple[int | None, ...] = (None,)
+        else:
+            comps = tuple(law.components) if law.components is not None else (0, 1, 2)
+        for c in comps:
+            for quantity, cov in (("stiffness", law.stiffness_cov), ("damping", law.damping_cov)):
+                mean = float(table[quantity][0, k] if c is None else table[quantity][0, k, c])
+                if cov > 0 and mean > 0:  # a zero value (a free direction) stays zero
+                    germ = f"{quantity}{'' if c is None else 'xyz'[c]}_{name}"
+                    laws.append(("element", germ, (name, kind, k, c, quantity), Gamma(mean=mean, cov=cov)))
     joints = [j.name for j in model.joints]
-    owner = {}
-    for pattern, law in u.joints.items():
-        hits = _matches(pattern, joints)
-        if not hits:
-            pc.add(_no_match("joint", f"uncertainty.joints.{pattern}", pattern, joints))
-        for name in hits:
-            if name in owner:
-                pc.add(f"`uncertainty.joints`: joint {name!r} is matched by both {owner[name]!r} and {pattern!r}")
-                continue
-            owner[name] = pattern
-            k = asm.joint_index(name)
-            joint = model.joints[joints.index(name)]
-            if law.axis_dispersion > 0:
-                if not hasattr(joint, "axis"):
-                    pc.add(f"`uncertainty.joints.{pattern}`: joint {name!r} has no axis ({joint.kind})")
-                else:
-                    laws.append(("joint_axis", f"axis_{name}", name,
-                                 RandomDirection(params.joint_axis[0, k], law.axis_dispersion)))
-            if any(h > 0 for h in law.point_halfwidth):
-                laws.append(("joint_point", f"point_{name}", name,
-                             RandomPoint(params.joint_point[0, k], np.asarray(law.point_halfwidth))))
+    for pattern, law, name in _claimed(u.joints, joints, "joint", pc):
+        k = asm.joint_index(name)
+        joint = model.joints[joints.index(name)]
+        if law.axis_dispersion > 0:
+            if not hasattr(joint, "axis"):
+                pc.add(f"`uncertainty.joints.{pattern}`: joint {name!r} has no axis ({joint.kind})")
+            else:
+                laws.append(("joint_axis", f"axis_{name}", name,
+                             RandomDirection(params.joint_axis[0, k], law.axis_dispersion)))
+        if any(h > 0 for h in law.point_halfwidth):
+            laws.append(("joint_point", f"point_{name}", name,
+                         RandomPoint(params.joint_point[0, k], np.asarray(law.point_halfwidth))))
     return laws
 
 
