@@ -315,7 +315,8 @@ def _matches(pattern: str, names: Sequence[str]) -> list[str]:
 
 
 def _no_match(what: str, where: str, pattern: str, names: Sequence[str]) -> str:
-    return f"`{where}`: {what} {pattern!r} matches no {what} of the model; its {what}s: {list(names)}"
+    plural = "bodies" if what == "body" else f"{what}s"
+    return f"`{where}`: {what} {pattern!r} matches no {what} of the model; its {plural}: {list(names)}"
 
 
 # -- building -----------------------------------------------------------------------------------
