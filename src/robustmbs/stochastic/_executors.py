@@ -185,8 +185,9 @@ class ProcessExecutor(_ContextManager):
         if self._pool is None:
             ctx = multiprocessing.get_context(self.start_method)
             # the workers share the cores: each gets its part of them for the compiled
-            # kernels' own threads (two threads in each of two workers on two cores made the
-            # time path's stage 1.4 times slower, measured on the reference study)
+            # kernels' own threads (two threads in each of two workers on two cores: the
+            # reference study's time-domain stage took 44 s instead of 29 s, the stage timings
+            # of two `robustmbs study` runs on 2026-12-20, summary.json's timings_s)
             threads = max(1, (os.cpu_count() or 1) // self.n_workers)
             self._pool = cf.ProcessPoolExecutor(max_workers=self.n_workers, mp_context=ctx,
                                                 initializer=_share_cores, initargs=(threads,))

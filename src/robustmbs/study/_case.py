@@ -637,12 +637,12 @@ def _excitation(config: CaseConfig, asm: mb.Assembly, model: mb.Model, pc: Probl
         pc.add(f"`excitation`: the model has no named inputs (driving joints with an input name) to excite; "
                f"its drivers: {asm.driver_names}")
         return Excitation(e.kind, tuple(asm.driver_names), (), (), (), 0)
-    groups = [list(t) for t in e.tracks] if e.kind == "iso8608" and e.tracks is not None else \
-        [list(e.inputs)] if e.kind == "psd" and e.inputs else None
-    if groups is None:  # one track per input
+    if e.kind == "psd":  # one process per listed input (correlated through `cross`, if given)
+        groups = [[n] for n in e.inputs or ()]
+    elif e.tracks is not None:
+        groups = [list(t) for t in e.tracks]
+    else:  # one track per input
         groups = [[n] for n in dict.fromkeys(named)]
-    if e.kind == "psd":
-        groups = [[n] for n in groups[0]]
     track_of: dict[str, int] = {}
     for t, grp in enumerate(groups):
         for n in grp:

@@ -36,7 +36,6 @@ from typing import Any
 import numpy as np
 
 from robustmbs import multibody as mb
-from robustmbs.comfort import weighting
 from robustmbs.errors import InputError
 from robustmbs.solvers import OutputPowerFamily, weighted_output_power
 from robustmbs.stochastic import BlockResult, SampleBlock
@@ -131,29 +130,28 @@ def rules(case: Case, speed: float | None, base: tuple[np.ndarray, np.ndarray] |
           ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
     """``[(output indices, f, weights, mixing)]``: one Eq. (7) rule per group of components
     that share their weighting, band and frequency factor (one modal form per group and
-    sample); ``base``: the rule on ``solver.band`` (computed when not given)."""
+    sample); ``base``: the rule on ``solver.band`` (computed when not given). The nodes and
+    the mixing are computed once per distinct band."""
     groups: dict[tuple, list[int]] = collections.OrderedDict()
     for k, o in enumerate(case.outputs):
         table = None if o.table is None else (o.table.f, o.table.gain)
         groups.setdefault((o.weighting, table, o.power, o.band), []).append(k)
     default = tuple(case.config.solver.band)
+    per_band: dict[tuple[float, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     out = []
-    for (kind, _, power, band), ks in groups.items():
-        if band is None or tuple(band) == default:
-            f, qw = base if base is not None else frequency_rule(case, speed)
-        else:
-            f, qw = frequency_rule(case, speed, band)
+    for (_, _, power, band), ks in groups.items():
+        if band not in per_band:
+            f, qw = base if base is not None and band == default else frequency_rule(case, speed, band)
+            per_band[band] = (f, qw, mixing(case, f, speed))
+        f, qw, L = per_band[band]
         o = case.outputs[ks[0]]
-        if o.table is not None:
-            w = qw * o.table.magnitude(f) ** 2
-        else:
-            w = qw if kind is None else qw * weighting(f, kind) ** 2
+        w = qw * o.magnitude(f) ** 2
         if case.excitation.kind == "iso8608":
             w = w * case.excitation.road.psd_temporal(f, speed)
         if power:
             w = w * (2.0 * np.pi * f) ** (-2.0 * power)
-        out.append((np.array(ks), f, w, mixing(case, f, speed)))
-        lines = _line_rule(case, o, power, band or default)
+        out.append((np.array(ks), f, w, L))
+        lines = _line_rule(case, o, power, band)
         if lines is not None:
             out.append((np.array(ks), *lines))
     return out
@@ -601,6 +599,9 @@ class CaseProblem:
         if self.case.excitation.kind == "iso8608":
             S_in = self.case.excitation.road.psd_temporal(f, self.speed)
         pw = np.array([(2 * np.pi * np.maximum(f, 1e-300)) ** (-2.0 * o.power) for o in self.case.outputs])
+        if not self.case.affine:  # the general route re-linearises the same samples at each design
+            idx = np.arange(bank.n_samples) if bank.indices is None else bank.indices
+            params, mult = sample_parameters(self.case, idx, level)
         for j, d in enumerate(ds):
             if self.case.affine:
                 _, arrays = bank.valid
@@ -608,7 +609,6 @@ class CaseProblem:
                 C, Dv = self._model_at(arrays, np.arange(good.size), dd)
                 a = {**arrays, "C": C, "Dv": Dv}
             else:
-                params, mult = sample_parameters(self.case, np.arange(bank.n_samples), level)
                 a = linear_arrays(self.case, _take(params, good), mult[good], d, slopes=False)
             H = transfer_functions(a["M"], a["C"], a["K"], a["B"], a["Dz"], a["Dv"], a["D"], f, threads=self.threads)
             HL = np.einsum("sfou,fut->sfot", H, L)

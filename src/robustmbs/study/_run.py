@@ -328,14 +328,16 @@ def _check_memory(case: Case, workers: int, block_size: int) -> None:
     rec = time_record(case.config)
     n_lin = max(b.map_samples, b.table_samples, b.robustness_samples)
     nu = len(case.excitation.drivers)
-    # the linearisation bank: about 4 matrices of (2 n_dof)^2 per sample; the map's designs
+    # the linearisation bank per sample: M, K, C and each design variable's slopes, at most
+    # n_dof x n_dof each (an upper bound), and the input matrices B
     n_dof = case.asm.n_dof
     check_memory(estimate_memory(n_samples=n_lin, values_per_sample=(4 + 2 * case.n_d) * n_dof**2 + 3 * n_dof * nu,
                                  block_size=block_size, workers=workers),
                  what="the linearisation bank")
     # the time path: each sample's records (the bodies' states, the points, the inputs)
     channels = 13 * case.asm.n_dynamic + 9 * len(case.points) + nu
-    check_memory(estimate_memory(n_samples=b.time_samples, values_per_sample=2 * case.n_g * rec.n_t // 2,
+    # kept per sample: the periodogram (about n_t / 2 bins) of each component at the two designs
+    check_memory(estimate_memory(n_samples=b.time_samples, values_per_sample=2 * case.n_g * (rec.n_t // 2),
                                  block_size=max(1, min(b.block_size, b.time_samples)), workers=workers,
                                  work_per_sample=2 * rec.n_t * channels * 8),
                  what=f"the time-domain stage ({b.time_samples} samples of {rec.n_t} steps at 2 designs)")
