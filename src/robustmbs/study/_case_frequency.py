@@ -119,13 +119,6 @@ def _rows_of(a: np.ndarray, ks: np.ndarray, axis: int) -> np.ndarray:
     return np.ascontiguousarray(np.take(a, ks, axis=axis))
 
 
-def weight_groups(case: Case, f: np.ndarray, qw: np.ndarray, speed: float | None
-                  ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``[(output indices, weights (n_f,))]`` on the rule ``f, qw`` of ``solver.band``: the
-    components that share one weight vector (their weighting, band and frequency factor)."""
-    return [(ks, w) for ks, _, w, _ in rules(case, speed, (f, qw))]
-
-
 def rules(case: Case, speed: float | None, base: tuple[np.ndarray, np.ndarray] | None = None
           ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
     """``[(output indices, f, weights, mixing)]``: one Eq. (7) rule per group of components
