@@ -165,9 +165,49 @@ def _signals(case: Case, res: Any, params: mb.Parameters) -> np.ndarray:
     return np.stack(cols, axis=1) if S else np.zeros((0, case.n_g, 0))
 
 
+def _integrate(case: Case, designs: np.ndarray, level: float, idx: np.ndarray, u: np.ndarray,
+               rec: TimeRecord, halvings: int) -> tuple[np.ndarray, np.ndarray, list[list[str]], np.ndarray]:
+    """The nonlinear run of samples ``idx`` at every design, at the step ``rec.dt / 2**halvings``
+    and saved on the record's own grid (every ``2**halvings``-th step).
+
+    The drivers are the Catmull-Rom interpolants (:class:`~robustmbs.multibody.Signal`) of the
+    same records ``u`` (n, n_u, n_t) at ``rec.dt``: the same input function of time whatever the
+    step (the coarse run already evaluates it between its samples, at its half steps).
+
+    Returns ``y`` (n_designs, n, n_g, n_t) each component's signal (0 where not finite),
+    ``status`` (n_designs, n) the integrator's, ``messages`` [design][sample] and the output
+    times ``t`` (n_t,) [s].
+    """
+    n, nd = idx.size, len(designs)
+    params, mult = sample_parameters(case, idx, level, repeat=nd)
+    apply_design(case, params, np.repeat(designs, n, axis=0), mult)
+    inputs = {}
+    for k, name in enumerate(case.excitation.inputs):
+        if name and name not in inputs:
+            inputs[name] = mb.Signal(np.tile(u[:, k], (nd, 1)), rec.dt)
+    bm = case.asm.bind(params, inputs=inputs)
+    eq = mb.static_equilibrium(bm)
+    every = 2**halvings
+    # a refined run ends where the first one did: its step count is exactly `every` times the
+    # first's (simulate rounds duration / dt to whole steps)
+    t_end = rec.duration if every == 1 else round(rec.duration / rec.dt) * rec.dt
+    res = mb.simulate(bm, t_end=t_end, dt=rec.dt / every, save_every=every, method=time_method(case.config),
+                      initial=eq.state, bodies=None, points=case.points)
+    y = _signals(case, res, params)  # (nd n, n_g, n_t)
+    y = np.where(np.isfinite(y), y, 0.0)  # a diverged run is reported by status
+    messages = [list(res.message)[k * n : (k + 1) * n] for k in range(nd)]
+    return y.reshape(nd, n, *y.shape[1:]), np.asarray(res.status).reshape(nd, n), messages, np.asarray(res.t)
+
+
 def time_run(case: Case, designs: Sequence[Sequence[float]], speed: float | None, level: float,
              indices: Sequence[int] | np.ndarray) -> dict[str, Any]:
     """The time path for samples ``indices`` at each design.
+
+    A sample whose run fails at some design (the integrator's guards: the step outside RK4's
+    stability region or too coarse for its accuracy, a diverged response) is run again at
+    every design with the step halved, up to ``solver.refine`` times (0: never, the default),
+    on the same records and the same output grid (:func:`_integrate`); it fails as before if
+    it still fails at the last step.
 
     Returns
     -------
@@ -175,46 +215,61 @@ def time_run(case: Case, designs: Sequence[Sequence[float]], speed: float | None
         ``t`` (n_t,) [s]; ``y`` (n, n_designs, n_g, n_t) each component's signal; ``inputs``
         (n, n_u, n_t); ``f`` (n_f,) [Hz] and ``psd`` (n, n_designs, n_g, n_f) the
         periodogram after the transient; ``G`` (n, n_designs, n_g) (unscaled);
-        ``status`` (n,) int8 and ``message``.
+        ``status`` (n,) int8 and ``message``; ``dt`` (n,) [s] the step each sample was
+        integrated with (``time.dt`` unless refined).
     """
     rec = time_record(case.config)
     idx = np.asarray(indices)
-    n, nd = idx.size, len(designs)
-    params, mult = sample_parameters(case, idx, level, repeat=nd)
-    apply_design(case, params, np.repeat(np.asarray(designs, float), n, axis=0), mult)
+    n = idx.size
+    d = np.asarray(designs, float)
     u = excitation_signals(case, speed, rec, idx)
-    inputs = {}
-    for k, name in enumerate(case.excitation.inputs):
-        if name and name not in inputs:
-            inputs[name] = mb.Signal(np.tile(u[:, k], (nd, 1)), rec.dt)
-    bm = case.asm.bind(params, inputs=inputs)
-    eq = mb.static_equilibrium(bm)
-    res = mb.simulate(bm, t_end=rec.duration, dt=rec.dt, method=time_method(case.config), initial=eq.state,
-                      bodies=None, points=case.points)
-    y = _signals(case, res, params)  # (nd n, n_g, n_t)
-    status = np.asarray(res.status).reshape(nd, n)
+    y, status, messages, t = _integrate(case, d, level, idx, u, rec, 0)
+    first = [_failure(messages, status, j) for j in range(n)]  # the reasons at time.dt
+    halvings = np.zeros(n, int)
+    refine = case.config.solver.refine
+    for h in range(1, refine + 1):
+        again = np.flatnonzero(np.any(status != 0, axis=0))
+        if again.size == 0:
+            break
+        y_h, st_h, msg_h, _ = _integrate(case, d, level, idx[again], u[again], rec, h)
+        y[:, again], status[:, again], halvings[again] = y_h, st_h, h
+        for k in range(len(d)):
+            for a, j in enumerate(again):
+                messages[k][j] = msg_h[k][a]
     ok = np.all(status == 0, axis=0)
-    messages = [list(res.message)[k * n : (k + 1) * n] for k in range(nd)]
-    y = np.where(np.isfinite(y), y, 0.0)  # a diverged run is reported by status
-    spec = periodogram(y, 1.0 / rec.dt, transient=rec.transient)
+    spec = periodogram(y.reshape(-1, *y.shape[2:]), 1.0 / rec.dt, transient=rec.transient)
     G = np.stack([weighted_rms(spec.f, spec.S[:, k], kind=o.weighting, band=o.band) if o.table is None else
                   weighted_rms(spec.f, spec.S[:, k] * o.table.magnitude(np.maximum(spec.f, 1e-300)) ** 2,
                                kind=None, band=o.band)
                   for k, o in enumerate(case.outputs)], axis=-1)
 
     def by_sample(a: np.ndarray) -> np.ndarray:
-        return np.moveaxis(a.reshape(nd, n, *a.shape[1:]), 0, 1)
+        return np.moveaxis(a.reshape(len(d), n, *a.shape[1:]), 0, 1)
 
+    steps = rec.dt / 2.0 ** halvings
+    message = []
+    for j in range(n):
+        if halvings[j] == 0:
+            message.append("" if ok[j] else "nonlinear integration failed: " + first[j])
+        elif ok[j]:
+            message.append(f"refined: integrated at dt = {steps[j]:g} s (the step halved {halvings[j]} times, "
+                           f"`solver.refine` = {refine}; outputs on the dt = {rec.dt:g} s grid) after failing "
+                           f"at dt = {rec.dt:g} s: {first[j]}")
+        else:
+            message.append(f"nonlinear integration failed at dt = {rec.dt:g} s and at every step down to "
+                           f"{steps[j]:g} s (`solver.refine` = {refine}): {_failure(messages, status, j)}")
     return {
-        "t": np.asarray(res.t), "y": by_sample(y), "inputs": u, "f": spec.f, "psd": by_sample(spec.S),
-        "G": by_sample(G),
+        "t": t, "y": by_sample(y.reshape(-1, *y.shape[2:])), "inputs": u,
+        "f": spec.f, "psd": by_sample(spec.S), "G": by_sample(G),
         "status": np.where(ok, SampleStatus.OK, SampleStatus.DIVERGED).astype(np.int8),
-        "message": tuple(
-            "" if ok[j] else "nonlinear integration failed: " + "; ".join(
-                f"design {k}: {messages[k][j]}" for k in range(nd) if messages[k][j])
-            for j in range(n)
-        ),
+        "message": tuple(message), "dt": steps,
     }
+
+
+def _failure(messages: list[list[str]], status: np.ndarray, j: int) -> str:
+    """Sample ``j``'s reasons at each design that failed ("" if none did)."""
+    return "; ".join(f"design {k}: {messages[k][j]}" for k in range(len(messages))
+                     if status[k, j] != 0 and messages[k][j])
 
 
 @dataclass(frozen=True)
@@ -241,5 +296,7 @@ class CaseTimeDomain:
         case = case_of(self.config, self.base_dir)
         run = time_run(case, self.designs, self.speed, self.level, block.indices)
         keep = run["f"] <= self.config.solver.band[1] * (1.0 + 1e-12)
-        return BlockResult({"G": run["G"], "psd": run["psd"][..., keep]}, status=run["status"],
-                           message=run["message"])
+        outputs = {"G": run["G"], "psd": run["psd"][..., keep]}
+        if self.config.solver.refine:
+            outputs["dt"] = run["dt"]  # which samples were refined, to which step [s]
+        return BlockResult(outputs, status=run["status"], message=run["message"])

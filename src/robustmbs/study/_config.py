@@ -63,12 +63,23 @@ class JointUncertainty(_Section):
 
 
 class SolverConfig(_Section):
-    """Solvers: the frequency path for the map and the optimisation, the time path to verify."""
+    """Solvers: the frequency path for the map and the optimisation, the time path to verify.
+
+    ``refine`` (0 to 6, default 0: off) lets the time path run a sample whose integration
+    failed at the record's step (the integrator's guards: the step outside RK4's stability
+    region or too coarse for its accuracy, a diverged response) again with the step halved, up
+    to ``refine`` times, on the same excitation record and output grid; the sample's message
+    and ``summary.json["budget"]["time_refinement"]`` say which step it took. A sample still
+    failing at the last step fails as without refinement.
+    """
 
     design: Literal["frequency"] = "frequency"
     n_frequencies: Annotated[int, Field(ge=50, le=20000)] = 400
     time_method: str = "auto"
     band: Pair = (0.5, 80.0)
+    #: most halvings of the time path's step for a sample whose integration failed (each one
+    #: doubles that sample's cost: 6 is 64 times the steps)
+    refine: Annotated[int, Field(ge=0, le=6)] = 0
 
     @field_validator("time_method")
     @classmethod

@@ -306,6 +306,23 @@ def _all_failed(stage: str, res: Any) -> str:
             + " (the stored samples are kept: fix the case and run again; `--resume` reuses what is valid)")
 
 
+def _refinement(refine: int, res: Any, dt: float) -> dict[str, Any] | None:
+    """What ``solver.refine`` did in the time-domain stage (None when it is 0): the valid samples
+    integrated at a refined step, by step [s], and the samples failed in spite of it."""
+    if not refine:
+        return None
+    ok = res.status == 0
+    steps = np.asarray(res.outputs["dt"].values)[ok]
+    finer = steps[steps < dt]
+    values, counts = np.unique(finer, return_counts=True)
+    return {"refine": int(refine), "dt": float(dt), "n_refined": int(finer.size),
+            "refined_steps_s": {f"{v:.6g}": int(c) for v, c in zip(values, counts, strict=True)},
+            "n_failed": int(np.count_nonzero(~ok)),
+            "note": "samples whose integration failed at dt were run again with the step halved, up to "
+                    "`refine` times, on the same excitation record and output grid; the failed ones failed at "
+                    "every step"}
+
+
 #: The Monte Carlo stores this study writes under OUT/samples (cleared without --resume).
 _STORES = ("linear_level", "time_domain", "propagate_time")
 
@@ -475,6 +492,7 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
                 raise InputError(_all_failed("the time-domain verification", tres))
             G_time = np.asarray(tres.outputs["G"].values) * scale  # (n, 2 designs, n_g), scaled
             ok_time = tres.status == 0
+            refinement = _refinement(cfg.solver.refine, tres, rec.dt)
             ct_init = rd.robust_cost(G_time[:, 0], target, ok=ok_time)
             ct_opt = rd.robust_cost(G_time[:, 1], target, ok=ok_time)
             acc_f = td.frequencies()
@@ -557,7 +575,8 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
         },
         "distinguishable": bool(opt.distinguishable),
         "budget": {**b.model_dump(), "time_record": rec.__dict__, "time_method": time_method(cfg),
-                   "frequency_points": int(p_map.f.size), "executor": cfg.execution.executor, "workers": workers},
+                   "frequency_points": int(p_map.f.size), "executor": cfg.execution.executor, "workers": workers,
+                   **({} if refinement is None else {"time_refinement": refinement})},
         "seed": cfg.seed,
         "timings_s": timings,
         "store": {"recomputed_blocks": session.recomputed, "other_files_in_samples": others,
