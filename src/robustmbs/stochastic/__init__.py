@@ -66,6 +66,7 @@ from robustmbs.stochastic._multifidelity import (
 )
 from robustmbs.stochastic._parameters import DesignParameter, ParameterSpace
 from robustmbs.stochastic._process import synthesis_frequencies, synthesize
+from robustmbs.stochastic._replicates import replicate_mean, replicate_variance
 from robustmbs.stochastic._rigid_body import (
     InertiaProperties,
     RandomRigidBody,
@@ -73,10 +74,13 @@ from robustmbs.stochastic._rigid_body import (
 )
 from robustmbs.stochastic._road import IsoRoad, RoadTracks, road_tracks, wheel_psd_matrix
 from robustmbs.stochastic._samplers import (
+    SAMPLER_NAMES,
     LatinHypercubeSampler,
     MonteCarloSampler,
+    ReplicatedSampler,
     Sampler,
     SobolSampler,
+    make_sampler,
 )
 from robustmbs.stochastic._seeds import (
     STREAMS,
@@ -106,6 +110,7 @@ __all__ = [
     "ISO8608_N0",
     "ISO8608_WAVINESS",
     "MAX_DIRECTION_DISPERSION",
+    "SAMPLER_NAMES",
     "STREAMS",
     "BlockResult",
     "ConvergenceCurve",
@@ -133,6 +138,7 @@ __all__ = [
     "RandomPoint",
     "RandomPositiveDefiniteMatrix",
     "RandomRigidBody",
+    "ReplicatedSampler",
     "RoadClassBounds",
     "RoadTracks",
     "SampleBlock",
@@ -153,6 +159,7 @@ __all__ = [
     "is_realisable",
     "load_monte_carlo",
     "make_executor",
+    "make_sampler",
     "max_dispersion",
     "mean_estimate",
     "multifidelity_mean",
@@ -162,6 +169,8 @@ __all__ = [
     "precision_reached",
     "quantile_estimate",
     "relative_half_width",
+    "replicate_mean",
+    "replicate_variance",
     "road_tracks",
     "run_monte_carlo",
     "sample_generator",

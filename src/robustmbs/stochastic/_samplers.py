@@ -5,6 +5,12 @@ A sampler has one job, ``uniforms(seed, indices, n_germs)``: the germs of the sa
 inside (0, 1). The rows depend only on ``(seed, index)`` (and, for the space-filling designs,
 on the sampler's ``n_total``): never on the chunking of the indices into blocks, their
 order, or the number of workers (DESIGN.md, "Randomness").
+
+:class:`ReplicatedSampler` strings ``R`` independent randomisations of a space-filling design
+together (independent scrambles of Sobol', independent Latin hypercubes), so that an error
+estimate can come from the spread of the ``R`` replicate estimates (randomised quasi-Monte
+Carlo; :func:`robustmbs.stochastic.replicate_mean`), never from the independent-sample
+formula, which the points of one design do not satisfy.
 """
 
 from __future__ import annotations
@@ -22,11 +28,15 @@ from robustmbs.errors import InputError
 from robustmbs.stochastic._germs import ONE_MINUS, open_uniforms
 from robustmbs.stochastic._seeds import sample_generator
 
-__all__ = ["LatinHypercubeSampler", "MonteCarloSampler", "Sampler", "SobolSampler"]
+__all__ = ["SAMPLER_NAMES", "LatinHypercubeSampler", "MonteCarloSampler", "ReplicatedSampler", "Sampler",
+           "SobolSampler", "make_sampler"]
 
 # Point sets (LHS columns, the Sobol scramble) draw from SeedSequence(seed, spawn_key=
-# (_POINT_SET_KEY, kind, ...)): a three-word key, where sample streams use one or two words
-# (robustmbs.stochastic._seeds), so the two never coincide.
+# (_POINT_SET_KEY, kind, ...)): a key of two or more words that starts with 2**32 - 1, where
+# sample streams use one or two words starting with a sample index (robustmbs.stochastic.
+# _seeds; indices stay below 2**31), so the two never coincide. Replicate r >= 1 of a design
+# inserts r after the kind (one word more than replicate 0's key, which is the unreplicated
+# design's), so replicates never share a generator.
 _POINT_SET_KEY = 2**32 - 1
 _LHS_KIND = 1
 _SOBOL_KIND = 2
@@ -81,6 +91,14 @@ def _check_n_total(n_total: Any) -> int:
     if n < 1:
         raise InputError(f"`n_total` must be a positive integer, got {n_total!r}")
     return n
+
+
+def _check_replicate(replicate: Any) -> int:
+    return check_seed("replicate", replicate)
+
+
+def _kind_key(kind: int, replicate: int) -> tuple[int, ...]:
+    return (kind,) if replicate == 0 else (kind, replicate)
 
 
 def _point_set_generator(seed: int, *key: int) -> np.random.Generator:
@@ -165,9 +183,12 @@ class LatinHypercubeSampler:
     """
 
     n_total: int
+    #: which independent design of the seed: 0 is the plain design, r >= 1 the r-th replicate
+    replicate: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "n_total", _check_n_total(self.n_total))
+        object.__setattr__(self, "replicate", _check_replicate(self.replicate))
 
     def uniforms(self, seed: int, indices: ArrayLike, n_germs: int) -> FloatArray:
         """Rows ``indices`` of the design, shape ``(len(indices), n_germs)``, inside (0, 1).
@@ -187,15 +208,18 @@ class LatinHypercubeSampler:
         n = self.n_total
         out = np.empty((idx.size, n_germs))
         for j in range(n_germs):
-            rng = _point_set_generator(seed, _LHS_KIND, j)
+            rng = _point_set_generator(seed, *_kind_key(_LHS_KIND, self.replicate), j)
             column = (rng.permutation(n) + open_uniforms(rng, n)) / n
             out[:, j] = column[idx]
         # (n - 1 + V)/n can round up to 1.0.
         return np.minimum(out, ONE_MINUS)
 
     def hyperparameters(self) -> dict[str, Any]:
-        """``{"sampler": "LatinHypercube", "n_total": ...}``."""
-        return {"sampler": "LatinHypercube", "n_total": self.n_total}
+        """``{"sampler": "LatinHypercube", "n_total": ...}`` (and ``"replicate"`` when not 0)."""
+        out: dict[str, Any] = {"sampler": "LatinHypercube", "n_total": self.n_total}
+        if self.replicate:
+            out["replicate"] = self.replicate
+        return out
 
 
 @dataclass(frozen=True)
@@ -232,12 +256,15 @@ class SobolSampler:
     """
 
     n_total: int
+    #: which independent scramble of the seed: 0 is the plain design, r >= 1 the r-th replicate
+    replicate: int = 0
 
     def __post_init__(self) -> None:
         n = _check_n_total(self.n_total)
         if n > 2**_SOBOL_BITS:
             raise InputError(f"`n_total` must be <= 2**{_SOBOL_BITS} for a Sobol' design, got {n}")
         object.__setattr__(self, "n_total", n)
+        object.__setattr__(self, "replicate", _check_replicate(self.replicate))
 
     def uniforms(self, seed: int, indices: ArrayLike, n_germs: int) -> FloatArray:
         """Rows ``indices`` of the design, shape ``(len(indices), n_germs)``, inside (0, 1).
@@ -260,7 +287,7 @@ class SobolSampler:
             )
         if n_germs == 0 or idx.size == 0:
             return np.empty((idx.size, n_germs))
-        rng = _point_set_generator(seed, _SOBOL_KIND)
+        rng = _point_set_generator(seed, *_kind_key(_SOBOL_KIND, self.replicate))
         engine = qmc.Sobol(d=n_germs, scramble=True, bits=_SOBOL_BITS, **{_QMC_RNG_KW: rng})
         # A power-of-two prefix: scipy warns on others, and the prefix is the same points.
         m = int(idx.max()).bit_length()
@@ -268,5 +295,154 @@ class SobolSampler:
         return points[idx] + 2.0 ** -(_SOBOL_BITS + 1)
 
     def hyperparameters(self) -> dict[str, Any]:
-        """``{"sampler": "Sobol", "n_total": ..., "scramble": "LMS+shift"}``."""
-        return {"sampler": "Sobol", "n_total": self.n_total, "scramble": "LMS+shift"}
+        """``{"sampler": "Sobol", "n_total": ..., "scramble": "LMS+shift"}`` (and ``"replicate"``
+        when not 0)."""
+        out: dict[str, Any] = {"sampler": "Sobol", "n_total": self.n_total, "scramble": "LMS+shift"}
+        if self.replicate:
+            out["replicate"] = self.replicate
+        return out
+
+
+#: The samplers a study file may name (``budget.sampler``).
+SAMPLER_NAMES = ("mc", "lhs", "sobol")
+
+
+@dataclass(frozen=True)
+class ReplicatedSampler:
+    """``replicates`` independent randomisations of one space-filling design, end to end.
+
+    Sample ``i`` is point ``i % n_per_replicate`` of replicate ``i // n_per_replicate``;
+    replicate ``r`` is ``LatinHypercubeSampler(n_per_replicate, replicate=r)`` or
+    ``SobolSampler(n_per_replicate, replicate=r)`` (an independent Latin hypercube, an
+    independent scramble of Sobol'), all from the study's seed.
+
+    Parameters
+    ----------
+    kind : {"lhs", "sobol"}
+        The design of each replicate.
+    n_per_replicate : int
+        Points of one replicate, >= 2 (a power of two for Sobol': its balance properties hold
+        for such prefixes only).
+    replicates : int
+        The number of replicates ``R``, >= 2.
+
+    Notes
+    -----
+    Each point of a randomised design is uniform on the unit cube, so each replicate's sample
+    mean is an unbiased estimate of the mean, and the ``R`` of them are independent: their
+    mean is the estimate, and its standard error is their standard deviation over
+    ``sqrt(R)``, with a Student-t interval of ``R - 1`` degrees of freedom (the pattern of
+    ``scipy.integrate.qmc_quad``; Owen 2013, ch. 17). The points of one replicate are not
+    independent, so the independent-sample formula ``s / sqrt(N)`` does not apply to them.
+
+    References
+    ----------
+    .. [1] A. B. Owen, "Monte Carlo theory, methods and examples", 2013, ch. 17
+       (randomised quasi-Monte Carlo).
+
+    Examples
+    --------
+    >>> s = ReplicatedSampler("sobol", n_per_replicate=8, replicates=4)
+    >>> u = s.uniforms(seed=5, indices=range(32), n_germs=2)
+    >>> u.shape, s.replicate_of(range(32))[[0, 7, 8, 31]].tolist()
+    ((32, 2), [0, 0, 1, 3])
+    >>> bool(np.all(u[8:16] == SobolSampler(8, replicate=1).uniforms(5, range(8), 2)))
+    True
+    """
+
+    kind: str
+    n_per_replicate: int
+    replicates: int
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("lhs", "sobol"):
+            raise InputError(f"`kind` must be 'lhs' or 'sobol', got {self.kind!r}")
+        m = check_seed("n_per_replicate", self.n_per_replicate)
+        r = check_seed("replicates", self.replicates)
+        if m < 2:
+            raise InputError(f"`n_per_replicate` must be >= 2, got {self.n_per_replicate!r}")
+        if r < 2:
+            raise InputError(f"`replicates` must be >= 2 (an error estimate needs two replicates), got "
+                             f"{self.replicates!r}")
+        if self.kind == "sobol" and m & (m - 1):
+            raise InputError(f"`n_per_replicate` must be a power of two for Sobol' points, got {m} "
+                             f"(nearest: {_pow2_below(m)} or {2 * _pow2_below(m)})")
+        object.__setattr__(self, "n_per_replicate", m)
+        object.__setattr__(self, "replicates", r)
+
+    @property
+    def n_total(self) -> int:
+        """``n_per_replicate * replicates``."""
+        return self.n_per_replicate * self.replicates
+
+    def replicate_of(self, indices: ArrayLike) -> np.ndarray:
+        """The replicate of each sample, int64 array of the shape of ``indices``."""
+        return _check_indices(indices, self.n_total) // self.n_per_replicate
+
+    def _design(self, r: int) -> LatinHypercubeSampler | SobolSampler:
+        cls = LatinHypercubeSampler if self.kind == "lhs" else SobolSampler
+        return cls(self.n_per_replicate, replicate=r)
+
+    def uniforms(self, seed: int, indices: ArrayLike, n_germs: int) -> FloatArray:
+        """Germs of samples ``indices``, shape ``(len(indices), n_germs)``, inside (0, 1).
+
+        Parameters
+        ----------
+        seed : int
+            The study's seed, >= 0.
+        indices : array_like of int, shape (n,)
+            Sample indices in ``[0, n_total)``.
+        n_germs : int
+            Germs per sample.
+        """
+        seed = check_seed("seed", seed)
+        idx = _check_indices(indices, self.n_total)
+        n_germs = _check_n_germs(n_germs)
+        out = np.empty((idx.size, n_germs))
+        rep, point = np.divmod(idx, self.n_per_replicate)
+        for r in np.unique(rep):
+            rows = rep == r
+            out[rows] = self._design(int(r)).uniforms(seed, point[rows], n_germs)
+        return out
+
+    def hyperparameters(self) -> dict[str, Any]:
+        """``{"sampler": "ReplicatedLatinHypercube" | "ReplicatedSobol", "n_per_replicate", "replicates"}``."""
+        name = "ReplicatedLatinHypercube" if self.kind == "lhs" else "ReplicatedSobol"
+        return {"sampler": name, "n_per_replicate": self.n_per_replicate, "replicates": self.replicates}
+
+
+def _pow2_below(m: int) -> int:
+    return 1 << (max(1, m).bit_length() - 1)
+
+
+def make_sampler(name: str, n_samples: int, replicates: int | None = None) -> Sampler:
+    """The sampler of a study's ``budget.sampler`` for ``n_samples`` samples.
+
+    Parameters
+    ----------
+    name : {"mc", "lhs", "sobol"}
+        Plain Monte Carlo, or ``replicates`` independent Latin hypercubes / scrambles of
+        Sobol' of ``n_samples / replicates`` points each.
+    n_samples : int
+        The samples the stage takes (a multiple of ``replicates`` for "lhs" and "sobol").
+    replicates : int, optional
+        Required for "lhs" and "sobol"; must be None for "mc".
+
+    Returns
+    -------
+    MonteCarloSampler or ReplicatedSampler
+    """
+    if name not in SAMPLER_NAMES:
+        raise InputError(f"`sampler` must be one of {list(SAMPLER_NAMES)}, got {name!r}")
+    if name == "mc":
+        if replicates is not None:
+            raise InputError(f"`replicates` applies to 'lhs' and 'sobol' only (Monte Carlo samples are "
+                             f"independent), got {replicates!r}")
+        return MonteCarloSampler()
+    if replicates is None:
+        raise InputError(f"`replicates` must be given for sampler {name!r}")
+    n = check_seed("n_samples", n_samples)
+    r = check_seed("replicates", replicates)
+    if r < 2 or n % r:
+        raise InputError(f"`n_samples` = {n} must be a multiple of `replicates` = {r} (>= 2)")
+    return ReplicatedSampler(name, n // r, r)
