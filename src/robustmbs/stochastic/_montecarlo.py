@@ -25,7 +25,7 @@ from __future__ import annotations
 import enum
 import json
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -55,6 +55,8 @@ from robustmbs.stochastic._store import (
     BlockStore,
     DamagedBlockError,
     StoredBlock,
+    check_dims,
+    is_fallback,
     metadata_differences,
     metadata_digest,
     metadata_json,
@@ -357,6 +359,9 @@ class _Piece:
     messages: tuple[str, ...]
     outputs: dict[str, FloatArray]
     shapes: dict[str, tuple[int, ...]]
+    #: the outputs' dimension names and units known from this block (declared, or in its file)
+    dims: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
 
     @classmethod
     def computed(cls, block: SampleBlock, r: BlockResult, keep: list[str] | None) -> _Piece:
@@ -374,19 +379,27 @@ class _Piece:
     @classmethod
     def stored(cls, b: StoredBlock, stop: int | None = None) -> _Piece:
         """The stored block's samples ``b.start .. stop - 1`` (default all of them)."""
+        # a file's fallback names (an older store's) are no declaration
+        dims = {n: d for n, d in b.dims.items() if not is_fallback(n, d)}
         if stop is None or stop == b.stop:
-            return cls(b.start, b.stop, b.status, b.messages, b.outputs, b.shapes)
+            return cls(b.start, b.stop, b.status, b.messages, b.outputs, b.shapes, dims, dict(b.units))
         k = stop - b.start
-        return cls(b.start, stop, b.status[:k], b.messages[:k], {n: a[:k] for n, a in b.outputs.items()}, b.shapes)
+        return cls(b.start, stop, b.status[:k], b.messages[:k], {n: a[:k] for n, a in b.outputs.items()}, b.shapes,
+                   dims, dict(b.units))
 
 
 class _Accumulator:
     """Blocks in index order: the running moments of the stopping output, and the result."""
 
-    def __init__(self, on: str | None) -> None:
+    def __init__(self, on: str | None, dims: Mapping[str, tuple[str, ...]] | None = None,
+                 units: Mapping[str, str] | None = None) -> None:
         self.on = on
         self.pieces: list[_Piece] = []
         self.shapes: dict[str, tuple[int, ...]] | None = None
+        # the run's declarations; names a stored block carries fill in the undeclared outputs
+        self.declared = dict(dims or {})
+        self.dims: dict[str, tuple[str, ...]] = dict(self.declared)
+        self.units: dict[str, str] = dict(units or {})
         self._n = 0
         self._mean: FloatArray | None = None
         self._m2: FloatArray | None = None
@@ -400,12 +413,18 @@ class _Accumulator:
                         f"`stop.on` must name an output of `evaluate`, got {self.on!r}; the "
                         f"outputs are {sorted(self.shapes)}"
                     )
+                _check_declared(self.declared, self.shapes)
             elif p.shapes != self.shapes:
                 raise InputError(
                     f"`evaluate` must return the same outputs for every block, got "
                     f"{_describe(p.shapes)} for samples {p.start}..{p.stop - 1} after "
                     f"{_describe(self.shapes)}"
                 )
+            for name, d in p.dims.items():
+                if name in p.shapes and len(d) == len(p.shapes[name]):
+                    self.dims.setdefault(name, d)
+            for name, u in p.units.items():
+                self.units.setdefault(name, u)
         self.pieces.append(p)
         if self.on is not None and self.on in p.outputs:
             self._merge(p.outputs[self.on][p.status == 0])
@@ -451,7 +470,30 @@ class _Accumulator:
             )
             for name, shape in shapes.items()
         }
-        return to_dataset(indices, outputs)
+        return to_dataset(indices, outputs, self.dims, self.units)
+
+
+def _check_declared(declared: Mapping[str, tuple[str, ...]], shapes: Mapping[str, tuple[int, ...]]) -> None:
+    """The declared dimensions against the outputs' shapes: one name per trailing axis, of an
+    output the evaluator returns, a shared name of one length (InputError listing each problem)."""
+    problems = []
+    length: dict[str, tuple[int, str]] = {}
+    for name, d in declared.items():
+        if name not in shapes:
+            problems.append(f"`dims` names {name!r}, which is not an output (they are {sorted(shapes)})")
+            continue
+        shape = shapes[name]
+        if len(d) != len(shape):
+            problems.append(f"`dims[{name!r}]` = {list(d)} must name each of the output's {len(shape)} axes "
+                            f"after the sample axis (its shape is (n{''.join(f', {k}' for k in shape)}))")
+            continue
+        for dim, k in zip(d, shape, strict=True):
+            if dim in length and length[dim][0] != k:
+                problems.append(f"dimension {dim!r} has length {k} in output {name!r} and {length[dim][0]} in "
+                                f"{length[dim][1]!r}: a shared name must have one length")
+            length.setdefault(dim, (k, name))
+    if problems:
+        raise InputError(problems)
 
 
 def _describe(shapes: Mapping[str, tuple[int, ...]]) -> str:
@@ -474,7 +516,9 @@ class MonteCarloResult:
     messages : tuple of str
         Per-sample message ("" where ok).
     outputs : xarray.Dataset
-        One variable per output, dimensions ``("sample", "<name>_dim_0", ...)``, coordinate
+        One variable per output, dimensions ``("sample", ...)``: the names declared by
+        :func:`run_monte_carlo`'s ``dims`` (or found in the store), else ``"<name>_dim_0",
+        ...``; its ``units`` attribute where declared; coordinate
         ``sample`` = ``indices``; NaN for failed samples. In memory, or lazily backed by the
         store's files (``keep_in_memory=False``; call :meth:`close` when done).
     metadata : dict
@@ -628,6 +672,8 @@ def run_monte_carlo(
     progress: Progress | None = None,
     metadata: Mapping[str, Any] | None = None,
     keep_in_memory: bool = True,
+    dims: Mapping[str, Sequence[str]] | None = None,
+    units: Mapping[str, str] | None = None,
 ) -> MonteCarloResult:
     """Run a Monte Carlo study: evaluate samples ``0 .. n_samples - 1`` in blocks.
 
@@ -678,6 +724,13 @@ def run_monte_carlo(
         False (needs a ``store``): outputs are not kept as they come, only what the stopping
         rule needs; the result's ``outputs`` opens the store's files lazily (dask), so a run
         of any size fits in memory.
+    dims : dict of str to sequence of str, optional
+        The names of an output's axes after ``sample`` (``{"G": ("design", "component")}``),
+        in the result and in the store's files; an output not named here keeps
+        ``"<name>_dim_0", ...``. Labels only: not part of the metadata or the blocks'
+        checksums, so a store written without them (or with other ones) resumes as it was.
+    units : dict of str to str, optional
+        The ``units`` attribute of an output, in the result and the store.
 
     Returns
     -------
@@ -722,6 +775,7 @@ def run_monte_carlo(
         if not isinstance(flag, bool):
             raise InputError(f"`{name}` must be True or False, got {flag!r}")
     meta = metadata_json(metadata)
+    dims_d, units_d = check_dims(dims, units)
     progress = as_progress(progress)
     owned = executor is None or isinstance(executor, str)
     if isinstance(executor, str) and executor not in _EXECUTOR_KINDS:
@@ -752,7 +806,7 @@ def run_monte_carlo(
     ex: Any = make_executor(executor or "process") if owned else executor
     # Outputs held until the end: all, or (streaming to the store) only the stopping rule's.
     keep = None if keep_in_memory else [rule.on] if rule.on else []
-    acc = _Accumulator(rule.on)
+    acc = _Accumulator(rule.on, dims_d, units_d)
     paths: dict[tuple[int, int], Path] = {}
     todo = (SampleBlock(np.arange(s, e, dtype=np.int64), seed) for s, e, f in plan if f is None)
     reason = "completed" if n_plan == n_samples else "max_samples"
@@ -775,6 +829,8 @@ def run_monte_carlo(
                 while key not in arrived:
                     block, result = _next(results)
                     got = _Piece.computed(block, result, keep)
+                    if got.shapes and dims_d:
+                        _check_declared(dims_d, got.shapes)  # before the block is written with them
                     if bstore is not None:
                         paths[(got.start, got.stop)] = bstore.write(
                             block.indices,
@@ -783,6 +839,8 @@ def run_monte_carlo(
                             status=got.status,
                             messages=got.messages,
                             outputs=result.outputs,
+                            dims=dims_d,
+                            units=units_d,
                         )
                     progress.advance(len(block))
                     arrived[(got.start, got.stop)] = got
@@ -811,7 +869,7 @@ def run_monte_carlo(
         assert bstore is not None
         outputs = bstore.open_outputs(
             [paths[(p.start, p.stop)] for p in acc.pieces], acc.shapes or {},
-            stops=[p.stop for p in acc.pieces])
+            stops=[p.stop for p in acc.pieces], dims=acc.dims, units=acc.units)
     return MonteCarloResult(
         seed=seed,
         indices=indices,
@@ -877,7 +935,8 @@ def load_monte_carlo(store: str | Path, *, keep_in_memory: bool = True) -> Monte
         acc.add(_Piece.stored(b))
     assert seed_text is not None and meta is not None
     indices, status, messages = acc.arrays()
-    outputs = acc.in_memory(indices) if keep_in_memory else bstore.open_outputs(list(blocks.values()), acc.shapes or {})
+    outputs = acc.in_memory(indices) if keep_in_memory else bstore.open_outputs(
+        list(blocks.values()), acc.shapes or {}, dims=acc.dims, units=acc.units)
     return MonteCarloResult(
         seed=int(seed_text),
         indices=indices,

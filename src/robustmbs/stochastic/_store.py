@@ -5,7 +5,9 @@ excluded) holds samples ``start .. stop - 1``:
 
 - coordinate ``sample`` (the sample indices), variables ``status`` (int8, 0 = ok) and
   ``message`` (text, "" where ok), and one variable per output, dimensions ``("sample",
-  "<name>_dim_0", ...)``, float64, NaN for failed samples;
+  ...)``, float64, NaN for failed samples: the output's declared dimension names (``dims`` of
+  :func:`~robustmbs.stochastic.run_monte_carlo`, say ``("design", "component", "frequency")``)
+  and its ``units`` attribute where declared, else ``"<name>_dim_0", ...`` (the fallback);
 - attributes ``format`` (:data:`FORMAT`), ``seed`` (decimal text: seeds may exceed 64 bits),
   ``metadata`` (the study's hyperparameters as canonical JSON: keys sorted at every level),
   ``metadata_digest`` (``sha256:<hex>`` of that text: what the samples depend on, in one
@@ -23,6 +25,11 @@ The files are netCDF-3 (64-bit offset), written by scipy through xarray: scipy i
 a dependency, while netCDF-4 through h5netcdf needs h5py, which h5netcdf no longer installs
 by itself. netCDF-3 has no 64-bit integers, so sample indices are stored as int32 (runs of
 fewer than 2**31 samples) and read back as int64.
+
+The dimension names and units are labels: neither the checksum nor the metadata digest covers
+them, so a store written before outputs could declare their dimensions (every block
+``<name>_dim_k``) is read, verified and resumed as it was, and a resumed run's blocks may mix
+both namings (:meth:`BlockStore.open_outputs` gives every block the declared names).
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ import os
 import re
 import uuid
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -90,20 +97,62 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def dims_of(name: str, ndim: int) -> tuple[str, ...]:
-    """Dimension names of output ``name`` with ``ndim`` trailing axes."""
+def dims_of(name: str, ndim: int, declared: Mapping[str, tuple[str, ...]] | None = None) -> tuple[str, ...]:
+    """Dimension names of output ``name`` with ``ndim`` trailing axes: ``("sample", *declared)``
+    where ``declared`` names them, else the fallback ``("sample", "<name>_dim_0", ...)``."""
+    if declared and name in declared:
+        return ("sample", *declared[name])
     return ("sample", *(f"{name}_dim_{k}" for k in range(ndim)))
 
 
-def to_dataset(indices: IntArray, outputs: Mapping[str, Any]) -> xr.Dataset:
+def is_fallback(name: str, dims: tuple[str, ...]) -> bool:
+    """Whether ``dims`` (the trailing ones) are the fallback names of output ``name``."""
+    return tuple(dims) == dims_of(name, len(dims))[1:]
+
+
+def check_dims(dims: Any, units: Any) -> tuple[dict[str, tuple[str, ...]], dict[str, str]]:
+    """Validate declared dimension names and units of outputs (InputError naming the entry).
+
+    ``dims`` maps an output's name to the names of its trailing axes (identifiers, distinct,
+    none of them ``"sample"``); ``units`` maps an output's name to a text.
+    """
+    out_d: dict[str, tuple[str, ...]] = {}
+    out_u: dict[str, str] = {}
+    if dims is not None:
+        if not isinstance(dims, Mapping):
+            raise InputError(f"`dims` must be a dict of output name to dimension names, got {type(dims).__name__}")
+        for name, names in dims.items():
+            t = (names,) if isinstance(names, str) else tuple(names) if isinstance(names, (list, tuple)) else None
+            if (not isinstance(name, str) or t is None or not all(isinstance(d, str) and d.isidentifier() for d in t)
+                    or "sample" in t or len(set(t)) != len(t)):
+                raise InputError(f"`dims[{name!r}]` must be a sequence of distinct identifiers other than 'sample' "
+                                 f"(the names of the output's axes after the sample axis), got {names!r}")
+            out_d[name] = t
+    if units is not None:
+        if not isinstance(units, Mapping) or not all(isinstance(k, str) and isinstance(v, str)
+                                                     for k, v in units.items()):
+            raise InputError(f"`units` must be a dict of output name to a units text, got {units!r}")
+        out_u = dict(units)
+    return out_d, out_u
+
+
+def to_dataset(indices: IntArray, outputs: Mapping[str, Any], dims: Mapping[str, tuple[str, ...]] | None = None,
+               units: Mapping[str, str] | None = None) -> xr.Dataset:
     """Outputs as an xarray Dataset with a ``sample`` coordinate (the sample indices).
 
-    ``outputs`` maps names to arrays of shape (n, ...), numpy or dask.
+    ``outputs`` maps names to arrays of shape (n, ...), numpy or dask; ``dims`` the declared
+    names of an output's trailing axes (the others get ``<name>_dim_k``), ``units`` their
+    ``units`` attributes. Two outputs that share a dimension name must agree on its length.
     """
     import xarray as xr
 
-    data = {name: (dims_of(name, np.ndim(a) - 1), a) for name, a in outputs.items()}
-    return xr.Dataset(data, coords={"sample": np.asarray(indices, dtype=np.int64)})
+    data = {name: (dims_of(name, np.ndim(a) - 1, dims), a, {} if not units or name not in units
+                   else {"units": units[name]}) for name, a in outputs.items()}
+    try:
+        return xr.Dataset(data, coords={"sample": np.asarray(indices, dtype=np.int64)})
+    except ValueError as err:
+        raise InputError(f"the outputs' declared dimensions do not fit their shapes "
+                         f"({ {k: (v[0], np.shape(v[1])) for k, v in data.items()} }): {err}") from None
 
 
 def metadata_json(metadata: Mapping[str, Any] | None) -> str:
@@ -226,6 +275,10 @@ class StoredBlock:
     shapes: dict[str, tuple[int, ...]]
     seed: str
     metadata: str
+    #: each output's trailing dimension names as written (the fallback in older files)
+    dims: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    #: each output's ``units`` attribute, where it has one
+    units: dict[str, str] = field(default_factory=dict)
 
 
 class BlockStore:
@@ -285,11 +338,14 @@ class BlockStore:
         status: np.ndarray,
         messages: tuple[str, ...],
         outputs: Mapping[str, FloatArray],
+        dims: Mapping[str, tuple[str, ...]] | None = None,
+        units: Mapping[str, str] | None = None,
     ) -> Path:
         """Write one block atomically and return its path.
 
-        ``indices`` must be consecutive; ``metadata`` is canonical JSON text. The file is
-        read back and verified against its checksum before it takes its final name.
+        ``indices`` must be consecutive; ``metadata`` is canonical JSON text; ``dims`` and
+        ``units`` the outputs' declared dimension names and units (:func:`to_dataset`). The
+        file is read back and verified against its checksum before it takes its final name.
         """
         start, stop = int(indices[0]), int(indices[-1]) + 1
         if stop > MAX_SAMPLES:
@@ -299,7 +355,7 @@ class BlockStore:
         status = np.asarray(status, dtype=np.int8)
         checksum = block_checksum(np.asarray(indices, dtype=np.int64), status, messages,
                                   outputs, str(seed), metadata)
-        ds = to_dataset(indices.astype(np.int32), outputs)
+        ds = to_dataset(indices.astype(np.int32), outputs, dims, units)
         ds["status"] = ("sample", status)
         ds["message"] = ("sample", np.array(messages, dtype=object))
         ds.attrs = {"format": FORMAT, "seed": str(seed), "metadata": metadata,
@@ -377,6 +433,8 @@ class BlockStore:
                 status = ds["status"].values.astype(np.int8)
                 messages = tuple(str(s) for s in ds["message"].values)
                 values = {v: np.asarray(ds[v].values, dtype=np.float64) for v in names}
+                dims = {v: tuple(str(d) for d in ds[v].dims[1:]) for v in names}
+                units = {v: str(ds[v].attrs["units"]) for v in names if "units" in ds[v].attrs}
         except Exception as exc:  # any failure to parse is damage: the file is not trusted
             text = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
             raise DamagedBlockError(f"block file {label} cannot be read ({text})") from None
@@ -404,17 +462,22 @@ class BlockStore:
             shapes={v: tuple(values[v].shape[1:]) for v in names},
             seed=seed,
             metadata=meta,
+            dims=dims,
+            units=units,
         )
 
     @staticmethod
     def open_outputs(
-        paths: list[Path], shapes: Mapping[str, tuple[int, ...]], *, stops: list[int] | None = None
+        paths: list[Path], shapes: Mapping[str, tuple[int, ...]], *, stops: list[int] | None = None,
+        dims: Mapping[str, tuple[str, ...]] | None = None, units: Mapping[str, str] | None = None,
     ) -> xr.Dataset:
         """The outputs of several blocks, in the order given, as one lazy (dask) Dataset.
 
         A block without outputs (its evaluation raised) gets NaN of the ``shapes`` given.
         ``stops``: per block, the sample index to stop before (a block used in part, a
-        resumed run shorter than the stored one); default the whole blocks.
+        resumed run shorter than the stored one); default the whole blocks. ``dims`` and
+        ``units``: the outputs' names of their axes and units, given to every block whatever
+        it was written with (a store of an older version, ``<name>_dim_k``, included).
         """
         if not paths:
             return to_dataset(np.zeros(0, dtype=np.int64), {})
@@ -430,12 +493,15 @@ class BlockStore:
         def complete(ds: xr.Dataset) -> xr.Dataset:
             import dask.array as da
 
-            ds = ds.assign_coords(sample=ds["sample"].astype(np.int64))
             n = ds.sizes["sample"]
+            # each output rebuilt on the chosen names: a block's own names (declared, or the
+            # fallback of an older file) are replaced position by position
+            data = {}
             for name, shape in shapes.items():
-                if name not in ds:
-                    ds[name] = (dims_of(name, len(shape)), da.full((n, *shape), np.nan))
-            return ds
+                a = ds[name].data if name in ds else da.full((n, *shape), np.nan)
+                attrs = {"units": units[name]} if units and name in units else {}
+                data[name] = (dims_of(name, len(shape), dims), a, attrs)
+            return xr.Dataset(data, coords={"sample": ds["sample"].values.astype(np.int64)})
 
         ds = xr.open_mfdataset(
             paths,
@@ -450,6 +516,9 @@ class BlockStore:
             drop_variables=["status", "message"],
             preprocess=complete,
         )
+        for name, u in (units or {}).items():  # the concatenation drops the variables' attributes
+            if name in ds:
+                ds[name].attrs["units"] = u
         if stops is not None and any(stop < _range(p)[1] for p, stop in zip(paths, stops, strict=True)):
             keep, offset = [], 0
             for p, stop in zip(paths, stops, strict=True):
