@@ -26,9 +26,11 @@ __all__ = [
     "BushingSpringDamper",
     "CartesianSpringDamper",
     "Cylindrical",
+    "Distance",
     "Driving",
     "Fixed",
     "ForceElement",
+    "Gear",
     "Joint",
     "JointDriver",
     "NonlinearSpringDamper",
@@ -37,6 +39,7 @@ __all__ = [
     "PointOnPlane",
     "PointToPointActuator",
     "Prismatic",
+    "RackPinion",
     "Revolute",
     "Spherical",
     "SpringDamper",
@@ -621,6 +624,197 @@ class JointDriver(Joint):
         self.point = joint.point.copy()
         self.axis = joint.axis.copy()
         self.motion: Motion | str = as_motion(f"motion` of joint '{self.name}' `", motion)
+
+
+# ---------------------------------------------------------------------------------------
+# distance, gears, rack and pinion: one constraint row each (see _assembly's module notes)
+# ---------------------------------------------------------------------------------------
+class Distance(Joint):
+    """Distance joint: ``point_i`` of body i and ``point_j`` of body j stay ``length`` apart
+    (1 equation, ``|P_j - P_i| - length = 0``; a massless rigid rod with ball joints).
+
+    The multiplier of the row is the rod's tension [N] (positive pulls the points
+    together): ``SimulationResult.reaction`` gives the force ``-tension e`` on body j, with
+    ``e`` the unit vector from ``P_i`` to ``P_j``, and no torque about ``P_j``.
+
+    Parameters
+    ----------
+    body_i, body_j : Body
+    point_i, point_j : array_like, shape (3,)
+        The two points, world coordinates at the reference configuration [m]; they must
+        not coincide (a zero distance is a :class:`Spherical` joint).
+    length : float, optional
+        [m], > 0; default the distance at the reference configuration (which must then
+        satisfy it: the initial state is projected onto the constraint).
+
+    Notes
+    -----
+    The row is ``phi = |d| - length``, ``d = P_j - P_i``, with the Jacobian of the unit
+    vector ``e = d / |d|`` (row type 3 of the kernel): its multiplier is a force in
+    newtons whatever the length, which the squared form ``(d.d - length^2) / 2`` would not
+    give, and ``|d|`` stays far from zero for any admissible length.
+    """
+
+    kind = "distance"
+    n_equations = 1
+
+    @_tidy_messages
+    def __init__(self, body_i: Body, point_i, body_j: Body, point_j, *,
+                 length: float | None = None, name: str | None = None):
+        super().__init__(body_i, body_j, name)
+        self.point = check_vector(f"point_i` of joint '{self.name}' `", point_i)
+        self.point_j = check_vector(f"point_j` of joint '{self.name}' `", point_j)
+        l0 = float(np.linalg.norm(self.point_j - self.point))
+        if l0 < 1e-9:
+            raise InputError(
+                f"joint '{self.name}': `point_i` and `point_j` coincide; a distance joint needs "
+                "two distinct points (a zero distance is a Spherical joint)")
+        if length is None:
+            self.length = l0
+        else:
+            self.length = check_nonnegative(f"length` of joint '{self.name}' `", length, "m")
+            if self.length < 1e-9:
+                raise InputError(f"`length` of joint '{self.name}' must be > 0 m, got {length!r}")
+
+
+def _grounded_revolute(what: str, name: str, joint) -> Body:
+    """The body that ``joint`` (a revolute or cylindrical joint to the ground) turns."""
+    if not isinstance(joint, (Revolute, Cylindrical)):
+        raise InputError(f"`{what}` of joint '{name}' must be a Revolute or Cylindrical joint, "
+                         f"got {joint!r}")
+    return _grounded(what, name, joint)
+
+
+def _grounded(what: str, name: str, joint) -> Body:
+    ends = [b for b in (joint.body_i, joint.body_j) if not b.is_ground]
+    if len(ends) != 1:
+        # the row of a gear couples the two gears' bodies; a moving carrier would be a
+        # third body in one row, which the kernel's two-body row blocks do not hold
+        raise InputError(
+            f"`{what}` of joint '{name}' must join its body to the ground, got joint "
+            f"'{joint.name}' between '{joint.body_i.name}' and '{joint.body_j.name}': gears and "
+            "racks on a moving carrier are not supported (the carrier would be a third body "
+            "of the constraint row)")
+    return ends[0]
+
+
+class Gear(Joint):
+    """A gear pair: the rotations of two revolute joints to the ground in the ratio of their
+    teeth (1 equation). Spur (parallel axes), internal (ring) and bevel (intersecting
+    axes) pairs are the same relation.
+
+    With ``theta_a``, ``theta_b`` the rotations of the two gears about their joints' axes
+    (right hand, zero at the reference configuration, world axes of the joints):
+    ``teeth_a theta_a + teeth_b theta_b = 0`` for an external pair (they turn in opposite
+    senses about parallel axes), ``teeth_a theta_a - teeth_b theta_b = 0`` for an
+    ``internal`` one, so ``d(theta_b)/dt = -+ (teeth_a / teeth_b) d(theta_a)/dt``. For a
+    bevel pair the sense follows the axes as given: flip one joint's axis (or set
+    ``internal``) for the other one.
+
+    The multiplier is the mesh torque: the constraint applies ``-lambda u_b`` to gear b and
+    ``-lambda (+-teeth_a / teeth_b) u_a`` to gear a (world torques, ``u`` the joints' axes;
+    ``reaction(name)`` gives gear b's). The mesh acts as this pair of torques: the tooth
+    force at the pitch point, hence its share of the bearing loads, is not resolved (as a
+    coupler of joint coordinates in Adams or Simpack); the motion is exact.
+
+    Parameters
+    ----------
+    joint_a, joint_b : Revolute or Cylindrical
+        The gears' joints, each between its gear and the ground (a moving carrier, as in a
+        planetary set, is not supported).
+    teeth_a, teeth_b : int
+        Numbers of teeth, >= 1 (or any integers in the ratio of the pitch radii).
+    internal : bool
+        Whether the pair turns in the same sense about parallel axes (an internal gear).
+
+    Notes
+    -----
+    Position level, from the bodies' orientations (no drift): each angle is
+    ``atan2(n2 . b, n1 . b)`` of a vector ``b`` of the gear (perpendicular to its axis,
+    ``n1`` at the reference configuration) in the ground's ``n1, n2`` (the
+    :class:`JointDriver`'s angle with the ground as body i). Each ``atan2`` is only known
+    modulo ``2 pi``, but ``teeth_a theta_a +- teeth_b theta_b`` is then known modulo
+    ``2 pi teeth`` multiples, that is modulo ``2 pi``: the row
+    ``phi = wrap(teeth_a theta_a +- teeth_b theta_b) / teeth_b`` (wrapped to [-pi, pi))
+    holds for any number of turns with no stored turn count, exactly as meshing teeth
+    determine the pair's relative position modulo one tooth. A velocity-level relation of the
+    rates would drift by the integrator's error; an integral of the angles would need state
+    beyond the bodies' positions. The projection stays on the right branch while the error
+    is below half a tooth, ``pi / teeth_b`` rad of gear b.
+    """
+
+    kind = "gear"
+    n_equations = 1
+
+    @_tidy_messages
+    def __init__(self, joint_a: Joint, joint_b: Joint, teeth_a: int, teeth_b: int, *,
+                 internal: bool = False, name: str | None = None):
+        label = name or "gear"
+        gear_a = _grounded_revolute("joint_a", label, joint_a)
+        gear_b = _grounded_revolute("joint_b", label, joint_b)
+        super().__init__(gear_a, gear_b, name or f"gear_{joint_a.name}_{joint_b.name}")
+        for what, n in (("teeth_a", teeth_a), ("teeth_b", teeth_b)):
+            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+                raise InputError(f"`{what}` of joint '{self.name}' must be an integer >= 1 "
+                                 f"(a number of teeth), got {n!r}")
+        self.joint_a, self.joint_b = joint_a, joint_b
+        self.teeth_a, self.teeth_b = int(teeth_a), int(teeth_b)
+        self.internal = bool(internal)
+        self.point = joint_a.point.copy()
+        self.axis = joint_a.axis.copy()
+
+    @property
+    def ratio(self) -> float:
+        """``d(theta_b)/dt / d(theta_a)/dt``: ``-teeth_a / teeth_b`` (external) or
+        ``+teeth_a / teeth_b`` (internal)."""
+        return (1.0 if self.internal else -1.0) * self.teeth_a / self.teeth_b
+
+
+class RackPinion(Joint):
+    """Rack and pinion: a prismatic joint's translation follows a revolute joint's rotation,
+    ``x = radius * theta`` (1 equation).
+
+    ``theta`` is the pinion's rotation about its joint's axis (right hand), ``x`` the
+    rack's displacement along its prismatic joint's axis, both zero at the reference
+    configuration; flip either axis for the other sense. The multiplier is the mesh force
+    along the rack: the constraint applies ``lambda u_rack`` to the rack [N] and
+    ``-lambda radius u_pinion`` to the pinion [N m] (``reaction(name)`` gives the rack's
+    force). As for :class:`Gear`, the tooth force's bearing loads are not resolved.
+
+    Parameters
+    ----------
+    pinion : Revolute or Cylindrical
+        The pinion's joint to the ground.
+    rack : Prismatic
+        The rack's joint to the ground.
+    radius : float
+        Pitch radius of the pinion [m], > 0.
+
+    Notes
+    -----
+    Position level, from the bodies' positions: ``phi = radius wrap(theta - x / radius)``
+    (wrapped to [-pi, pi)) in metres of rack travel. ``theta`` from ``atan2`` is known
+    modulo ``2 pi`` only, and one turn of the pinion is ``2 pi radius`` of rack travel, so
+    the wrapped row holds for any travel with no stored turn count and no drift.
+    """
+
+    kind = "rack_pinion"
+    n_equations = 1
+
+    @_tidy_messages
+    def __init__(self, pinion: Joint, rack: Joint, radius: float, *, name: str | None = None):
+        label = name or "rack_pinion"
+        body_p = _grounded_revolute("pinion", label, pinion)
+        if not isinstance(rack, Prismatic):
+            raise InputError(f"`rack` of joint '{label}' must be a Prismatic joint, got {rack!r}")
+        body_r = _grounded("rack", label, rack)
+        super().__init__(body_p, body_r, name or f"rack_{pinion.name}_{rack.name}")
+        self.pinion, self.rack = pinion, rack
+        self.radius = check_nonnegative(f"radius` of joint '{self.name}' `", radius, "m")
+        if self.radius <= 0:
+            raise InputError(f"`radius` of joint '{self.name}' must be > 0 m, got {radius!r}")
+        self.point = pinion.point.copy()
+        self.axis = pinion.axis.copy()
 
 
 # ---------------------------------------------------------------------------------------
