@@ -18,6 +18,14 @@ one ``dot2``, point-on-line two ``dot2``, point-on-plane one. A third primitive,
 row of a revolute joint's :class:`JointDriver`, ``atan2(c_i . b_j, a_i . b_j) = f(t)``, is
 stored among the ``dot1`` rows (``_Prims.angle``; its error wrapped to [-pi, pi)).
 
+Three more rows, one per joint: a :class:`Distance` joint's ``|P_j - P_i| = length``
+among the ``dot2`` rows (``_Prims.dist``); a :class:`Gear`'s
+``wrap(m (ratio theta_a + theta_b)) / m = 0`` and a :class:`RackPinion`'s
+``radius wrap(theta - x / radius) = 0`` among the ``dot1`` rows (``_Prims.gear``,
+``_Prims.rack``), each ``theta`` the angle primitive with the ground as body i, their
+extra vectors in ``_Prims.x`` (see :func:`_ground_angle`). Their two bodies are the two
+gears, or the pinion and the rack.
+
 Equations of motion (the paper's Eq. 1, Newton-Euler form)
 ----------------------------------------------------------
 Per dynamic body, with world centre-of-mass position ``r``, Euler parameters ``p``, world
@@ -57,8 +65,10 @@ from robustmbs.multibody._elements import (
     BushingSpringDamper,
     CartesianSpringDamper,
     Cylindrical,
+    Distance,
     Driving,
     Fixed,
+    Gear,
     JointDriver,
     NonlinearSpringDamper,
     Planar,
@@ -66,6 +76,7 @@ from robustmbs.multibody._elements import (
     PointOnPlane,
     PointToPointActuator,
     Prismatic,
+    RackPinion,
     Revolute,
     Spherical,
     SpringDamper,
@@ -107,6 +118,31 @@ def _pick(f: np.ndarray, drv: np.ndarray) -> np.ndarray:
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("...k,...k->...", a, b)
+
+
+def _wrap(x: np.ndarray) -> np.ndarray:
+    """``x`` wrapped to [-pi, pi)."""
+    return np.remainder(x + np.pi, 2 * np.pi) - np.pi
+
+
+def _ground_angle(a: np.ndarray, c: np.ndarray, b: np.ndarray, W: np.ndarray):
+    """Angle of a body about a ground-fixed axis: ``theta = atan2(c . b, a . b)``.
+
+    ``a``, ``c``: the ground's perpendiculars ``n1, n2`` of the axis (world); ``b``: the
+    body's vector (world now, ``n1`` at the reference configuration); ``W``: the body's
+    world angular velocity; all (..., 3). Returns ``theta`` in (-pi, pi], its quadratic
+    velocity term (``d2 theta/dt2 = k . dW/dt + quad``) and ``k`` (``dtheta/dt = k . W``):
+    the angle row of ``_row_coefficients`` with a body i at rest.
+    """
+    x, y = _dot(a, b), _dot(c, b)
+    rho2 = x * x + y * y
+    wb = cross(W, b)
+    xd, yd = _dot(a, wb), _dot(c, wb)
+    wwb = cross(W, wb)
+    qx, qy = _dot(a, wwb), _dot(c, wwb)
+    k = (x[..., None] * cross(b, c) - y[..., None] * cross(b, a)) / rho2[..., None]
+    quad = (x * qy - y * qx) / rho2 - 2 * (x * xd + y * yd) * (x * yd - y * xd) / (rho2 * rho2)
+    return np.arctan2(y, x), quad, k
 
 
 def _mv(R: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -319,6 +355,14 @@ class _Prims:
     # of body i (n2; ``a`` is n1, ``b`` body j's n1) and the mask of those rows
     c: np.ndarray | None = None
     angle: np.ndarray | None = None
+    # distance rows among the dot2 rows (length in a[..., 0]); gear and rack-and-pinion rows
+    # among the dot1 rows, with their extra vectors and scalars in x (S, n, 11): gear
+    # (a, c, b) = (n1_a, n2_a world, b_a on body i), x = (n1_b, n2_b world, b_b on body j,
+    # ratio, m); rack (a, c, b) = the pinion's, x = (u_rack world, radius, x0, 0 ...)
+    dist: np.ndarray | None = None
+    gear: np.ndarray | None = None
+    rack: np.ndarray | None = None
+    x: np.ndarray | None = None
 
 
 class Assembly:
@@ -448,6 +492,15 @@ class Assembly:
                 add2("n1"), add2("n2")
             if isinstance(j, Driving):
                 add2("u", self.drivers.index(j))
+            if isinstance(j, Distance):
+                add2("dist")
+            if isinstance(j, (Gear, RackPinion)):
+                for jj in (j.joint_a, j.joint_b) if isinstance(j, Gear) else (j.pinion, j.rack):
+                    if not any(jj is x for x in self.joints):
+                        raise ModelError(
+                            f"joint '{jj.name}' of {j.kind} '{j.name}' is not in the model: "
+                            "add it first")
+                add1((j.kind, j.kind))
         self._d1 = {k: (np.asarray(v, dtype=np.int64) if k != "spec" else v) for k, v in d1.items()}
         self._d2 = {k: (np.asarray(v, dtype=np.int64) if k != "spec" else v) for k, v in d2.items()}
         self.n_dot1 = len(d1["bi"])
@@ -460,6 +513,12 @@ class Assembly:
         self.row_driver = np.concatenate([self._d1["driver"], self._d2["driver"]]).astype(np.int64)
         self.row_angle = np.array([sp[0] == "angle" for sp in d1["spec"]]
                                   + [False] * self.n_dot2, dtype=bool)
+        self.row_gear = np.array([sp[0] == "gear" for sp in d1["spec"]]
+                                 + [False] * self.n_dot2, dtype=bool)
+        self.row_rack = np.array([sp[0] == "rack_pinion" for sp in d1["spec"]]
+                                 + [False] * self.n_dot2, dtype=bool)
+        self.row_dist = np.array([False] * self.n_dot1 + [sp == "dist" for sp in d2["spec"]],
+                                 dtype=bool)
         nd, nb = self.n_dynamic, self.n_bodies
         is_dyn = lambda b: b < nd  # noqa: E731
         self.dyn_rows_all = np.array(
@@ -491,6 +550,10 @@ class Assembly:
             if any(self.row_angle[rr] for rr in rows):
                 pc.add(f"massless body '{name}' is driven by a JointDriver of a revolute joint: "
                        "angle drivers act on bodies with mass only (give it mass and inertia)")
+                continue
+            if any(self.row_gear[rr] or self.row_rack[rr] for rr in rows):
+                pc.add(f"massless body '{name}' is a gear, pinion or rack: these couple bodies "
+                       "with mass only (give it mass and inertia)")
                 continue
             other = {int(self.row_bi[rr]) if self.row_bj[rr] == b else int(self.row_bj[rr]) for rr in rows}
             if other - {nb}:
@@ -649,8 +712,12 @@ class Assembly:
             b = _mtv(self.ref_R[bj], b)
             c = _mtv(self.ref_R[bi], c)
             z = np.zeros((S, n, 3))
+            gear, rack = self.row_gear[:n].copy(), self.row_rack[:n].copy()
+            x = np.zeros((S, n, 11)) if np.any(gear | rack) else None
+            for k in np.flatnonzero(gear | rack):
+                self._bind_coupler(params, k, a, b, c, x)
             return _Prims(bi, bj, self._d1["joint"], self._d1["driver"], a, b, z, z, c,
-                          self.row_angle[:n].copy())
+                          self.row_angle[:n].copy(), gear=gear, rack=rack, x=x)
 
         def build2():
             n = self.n_dot2
@@ -667,12 +734,55 @@ class Assembly:
                 P[:, k] = jp[:, jk]
             bi, bj = self._d2["bi"], self._d2["bj"]
             al = _mtv(self.ref_R[bi], a)
+            dist = self.row_dist[self.n_dot1:].copy()
             si = self._local_point(params, bi, P)
             sj = self._local_point(params, bj, P)
+            for k in np.flatnonzero(dist):
+                # a distance row: the joint's point (per sample) on body i, its point_j on
+                # body j, the length a scalar kept in a[..., 0]
+                jn = self.joints[self._d2["joint"][k]]
+                P2 = np.broadcast_to(jn.point_j, (S, 1, 3))
+                sj[:, k] = self._local_point(params, self._d2["bj"][k:k + 1], P2)[:, 0]
+                al[:, k] = 0.0
+                al[:, k, 0] = jn.length
             z = np.zeros((S, n, 3))
-            return _Prims(bi, bj, self._d2["joint"], self._d2["driver"], al, z, si, sj)
+            return _Prims(bi, bj, self._d2["joint"], self._d2["driver"], al, z, si, sj,
+                          dist=dist)
 
         return build1(), build2()
+
+    def _bind_coupler(self, params: Parameters, k: int, a, b, c, x) -> None:
+        """Vectors of gear or rack-and-pinion row ``k`` (dot1 table) in place; see _Prims.
+
+        Each angle is that of the gear's body about its joint's (per-sample) axis, from the
+        ground's ``n1, n2`` and the body's vector that is ``n1`` at the reference
+        configuration (:func:`_ground_angle`)."""
+        el = self.joints[self._d1["joint"][k]]
+        ju = params.joint_axis
+
+        def angle_vectors(joint, body):
+            n1, n2 = _perpendiculars(ju[:, self.joint_index(joint.name)])
+            return n1, n2, _mtv(self.ref_R[self._bi(body)], n1)
+
+        if isinstance(el, Gear):
+            a[:, k], c[:, k], b[:, k] = angle_vectors(el.joint_a, el.body_i)
+            n1, n2, bb = angle_vectors(el.joint_b, el.body_j)
+            x[:, k, 0:3], x[:, k, 3:6], x[:, k, 6:9] = n1, n2, bb
+            # teeth_a theta_a + s teeth_b theta_b = 0 (mod 2 pi): ratio = s teeth_a / teeth_b
+            # multiplies theta_a and m = teeth_b scales the wrap (s = -1: internal)
+            s = -1.0 if el.internal else 1.0
+            x[:, k, 9] = s * el.teeth_a / el.teeth_b
+            x[:, k, 10] = el.teeth_b
+            return
+        a[:, k], c[:, k], b[:, k] = angle_vectors(el.pinion, el.body_i)
+        u = ju[:, self.joint_index(el.rack.name)]
+        # the rack's travel is that of its centre of mass along the axis (it does not
+        # rotate), from its per-sample reference position (a random centre of mass moves it)
+        br = self._bi(el.body_j)
+        com = self.ref_r[br] + _mv(self.ref_R[br], params.com_offset[:, br])
+        x[:, k, 0:3] = u
+        x[:, k, 3] = el.radius
+        x[:, k, 4] = _dot(u, com)
 
     def bind(self, params: Parameters | None = None, *, inputs=None, validate: bool = True) -> BoundModel:
         """Bind per-sample parameters (and named inputs) for evaluation."""
@@ -729,6 +839,37 @@ class Assembly:
                                - 2 * (x * xd + y * yd) * (x * yd - y * xd) / (rho2 * rho2))
             cw1[..., ang, :] = g
         z1 = np.zeros_like(axb)
+        ct1j = z1
+        cw1j = -cw1
+        if p1.x is not None:
+            # gear and rack-and-pinion rows (see _Prims): angles about ground-fixed axes
+            phi1, quad1, cw1, cw1j, ct1j = (phi1.copy(), quad1.copy(), cw1.copy(), cw1j.copy(),
+                                            z1.copy())
+            x = p1.x
+            for mask, is_gear in ((p1.gear, True), (p1.rack, False)):
+                if not np.any(mask):
+                    continue
+                xm = x[:, mask]
+                th_a, q_a, k_a = _ground_angle(p1.a[:, mask], p1.c[:, mask],
+                                               _mv(Ri[..., mask, :, :], p1.b[:, mask]),
+                                               Wi[..., mask, :])
+                if is_gear:
+                    th_b, q_b, k_b = _ground_angle(xm[..., 0:3], xm[..., 3:6],
+                                                   _mv(Rj[..., mask, :, :], xm[..., 6:9]),
+                                                   Wj[..., mask, :])
+                    ratio, m = xm[..., 9], xm[..., 10]
+                    phi1[..., mask] = _wrap(m * (ratio * th_a + th_b)) / m
+                    quad1[..., mask] = ratio * q_a + q_b
+                    cw1[..., mask, :] = ratio[..., None] * k_a
+                    cw1j[..., mask, :] = k_b
+                else:
+                    u, rad, x0 = xm[..., 0:3], xm[..., 3], xm[..., 4]
+                    travel = _dot(u, r[..., p1.bj[mask], :]) - x0
+                    phi1[..., mask] = rad * _wrap(th_a - travel / rad)
+                    quad1[..., mask] = rad * q_a
+                    cw1[..., mask, :] = rad[..., None] * k_a
+                    cw1j[..., mask, :] = 0.0
+                    ct1j[..., mask, :] = -u
         # dot2
         bi, bj = p2.bi, p2.bj
         Ri, Rj = R[..., bi, :, :], R[..., bj, :, :]
@@ -749,12 +890,30 @@ class Assembly:
             + 2 * _dot(wa2, dd)
             + _dot(a2, cross(Wj, cross(Wj, swj)) - cross(Wi, cross(Wi, swi)))
         )
+        ct2i, ct2j = -a2, a2
+        cw2i, cw2j = cross(a2, Pj - ri), cross(swj, a2)
+        if p2.dist is not None and np.any(p2.dist):
+            # distance rows: phi = |d| - length, the Jacobian of the unit vector e = d/|d|
+            dm = p2.dist
+            phi2, quad2 = phi2.copy(), quad2.copy()
+            ct2i, ct2j, cw2i, cw2j = ct2i.copy(), ct2j.copy(), cw2i.copy(), cw2j.copy()
+            dk, ddk = d[..., dm, :], dd[..., dm, :]
+            ln = np.linalg.norm(dk, axis=-1)
+            e = dk / ln[..., None]
+            swi_k, swj_k = swi[..., dm, :], swj[..., dm, :]
+            Wik, Wjk = Wi[..., dm, :], Wj[..., dm, :]
+            acc_q = cross(Wjk, cross(Wjk, swj_k)) - cross(Wik, cross(Wik, swi_k))
+            rate = _dot(e, ddk)
+            phi2[..., dm] = ln - p2.a[:, dm, 0]
+            quad2[..., dm] = (_dot(ddk, ddk) - rate * rate) / ln + _dot(e, acc_q)
+            ct2i[..., dm, :], ct2j[..., dm, :] = -e, e
+            cw2i[..., dm, :], cw2j[..., dm, :] = cross(e, swi_k), cross(swj_k, e)
         out["phi"] = np.concatenate([phi1, phi2], axis=-1)
         out["quad"] = np.concatenate([quad1, quad2], axis=-1)
-        out["cti"] = np.concatenate([z1, -a2], axis=-2)
-        out["ctj"] = np.concatenate([z1, a2], axis=-2)
-        out["cwi"] = np.concatenate([cw1, cross(a2, Pj - ri)], axis=-2)
-        out["cwj"] = np.concatenate([-cw1, cross(swj, a2)], axis=-2)
+        out["cti"] = np.concatenate([z1, ct2i], axis=-2)
+        out["ctj"] = np.concatenate([ct1j, ct2j], axis=-2)
+        out["cwi"] = np.concatenate([cw1, cw2i], axis=-2)
+        out["cwj"] = np.concatenate([cw1j, cw2j], axis=-2)
         return out
 
     def _side_block(self, vals, row, body):

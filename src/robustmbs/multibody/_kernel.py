@@ -370,6 +370,27 @@ def _mtvi(R, i, x):
 
 
 @numba.njit(**_JIT_LOOP)
+def _ground_angle(a, c, b, W):
+    """``_assembly._ground_angle``: the angle ``atan2(c . b, a . b)`` of a body about a
+    ground-fixed axis, its quadratic velocity term and ``k`` (``dtheta/dt = k . W``)."""
+    x = _dot(a, b)
+    y = _dot(c, b)
+    rho2 = x * x + y * y
+    wb = _cross(W, b)
+    xd = _dot(a, wb)
+    yd = _dot(c, wb)
+    wwb = _cross(W, wb)
+    qx = _dot(a, wwb)
+    qy = _dot(c, wwb)
+    bc = _cross(b, c)
+    ba = _cross(b, a)
+    kk = ((x * bc[0] - y * ba[0]) / rho2, (x * bc[1] - y * ba[1]) / rho2,
+          (x * bc[2] - y * ba[2]) / rho2)
+    quad = (x * qy - y * qx) / rho2 - 2 * (x * xd + y * yd) * (x * yd - y * xd) / (rho2 * rho2)
+    return math.atan2(y, x), quad, kk
+
+
+@numba.njit(**_JIT_LOOP)
 def _row(typ, al_, bl_, si_, sj_, k, rA, RA, vA, WA, i, j, cc):
     """phi and the quadratic velocity term of row ``k`` (local vectors ``al_[k]`` ...)
     between bodies ``i`` and ``j`` of the full body arrays; world coefficients [ct, cw]
@@ -417,6 +438,49 @@ def _row(typ, al_, bl_, si_, sj_, k, rA, RA, vA, WA, i, j, cc):
             cc[0, 3 + m] = gm
             cc[1, 3 + m] = -gm
         return math.atan2(y, x), quad
+    if typ == 3:  # distance: |P_j - P_i| - length (length in al_[k, 0])
+        swi = _mvi(RA, i, _g3(si_, k))
+        swj = _mvi(RA, j, _g3(sj_, k))
+        d = _sub(_add(_g3(rA, j), swj), _add(_g3(rA, i), swi))
+        dd = _sub(_add(_g3(vA, j), _cross(Wj_, swj)), _add(_g3(vA, i), _cross(Wi_, swi)))
+        ln = math.sqrt(_dot(d, d))
+        e = _sc(1.0 / ln, d)
+        rate = _dot(e, dd)
+        aq = _sub(_cross(Wj_, _cross(Wj_, swj)), _cross(Wi_, _cross(Wi_, swi)))
+        quad = (_dot(dd, dd) - rate * rate) / ln + _dot(e, aq)
+        cwi = _cross(e, swi)
+        cwj = _cross(swj, e)
+        for m in range(3):
+            cc[0, m] = -e[m]
+            cc[1, m] = e[m]
+            cc[0, 3 + m] = cwi[m]
+            cc[1, 3 + m] = cwj[m]
+        return ln - al_[k, 0], quad
+    if typ == 4 or typ == 5:  # gear, rack and pinion (_assembly._Prims: the slots' layout)
+        th_a, q_a, k_a = _ground_angle(al, _g3(si_, k), _mvi(RA, i, _g3(bl_, k)), Wi_)
+        if typ == 4:
+            bb = (bl_[k, 6], bl_[k, 7], bl_[k, 8])
+            th_b, q_b, k_b = _ground_angle(_g3(sj_, k), (bl_[k, 3], bl_[k, 4], bl_[k, 5]),
+                                           _mvi(RA, j, bb), Wj_)
+            ratio, mm = bl_[k, 9], bl_[k, 10]
+            z = mm * (ratio * th_a + th_b)
+            phi = ((z + math.pi) % (2 * math.pi) - math.pi) / mm
+            for m in range(3):
+                cc[0, m] = 0.0
+                cc[1, m] = 0.0
+                cc[0, 3 + m] = ratio * k_a[m]
+                cc[1, 3 + m] = k_b[m]
+            return phi, ratio * q_a + q_b
+        u = _g3(sj_, k)
+        rad = bl_[k, 3]
+        z = th_a - (_dot(u, _g3(rA, j)) - bl_[k, 4]) / rad
+        phi = rad * ((z + math.pi) % (2 * math.pi) - math.pi)
+        for m in range(3):
+            cc[0, m] = 0.0
+            cc[1, m] = -u[m]
+            cc[0, 3 + m] = rad * k_a[m]
+            cc[1, 3 + m] = 0.0
+        return phi, rad * q_a
     # dot2: a_i . (P_j - P_i) = f(t)
     a2 = _mvi(RA, i, al)
     swi = _mvi(RA, i, _g3(si_, k))
@@ -1608,31 +1672,49 @@ def _i64(x) -> np.ndarray:
 
 def _row_tables(bm, rows: np.ndarray):
     """Per-row primitive data for full row indices ``rows`` (any shape): type (0 dot1,
-    1 dot2), bodies, local vectors a, b, s_i, s_j of shape (S, *rows.shape, 3)."""
+    1 dot2, 2 angle, 3 distance, 4 gear, 5 rack and pinion), bodies, local vectors a, b,
+    s_i, s_j of shape (S, *rows.shape, 3); ``b`` is (S, *rows.shape, 11) when gear or rack
+    rows are among them (their extra vectors and scalars after b: the width of an array is
+    not part of its numba type, so the kernel's signatures stay those of every model)."""
     asm = bm.asm
     p1, p2 = bm.prims
     S = bm.n_samples
     n1 = asm.n_dot1
     flat = np.asarray(rows, dtype=np.int64).reshape(-1)
     n = flat.size
+    coupler = asm.row_gear[flat] | asm.row_rack[flat]
+    wb = 11 if np.any(coupler) else 3
     a = np.zeros((S, n, 3))
-    b = np.zeros((S, n, 3))
+    b = np.zeros((S, n, wb))
     si = np.zeros((S, n, 3))
     sj = np.zeros((S, n, 3))
     typ = (flat >= n1).astype(np.int64)
     typ[asm.row_angle[flat]] = 2  # angle rows: a, b and c (in the s_i slot)
+    typ[asm.row_dist[flat]] = 3  # distance rows: length in a[..., 0], s_i, s_j
+    typ[asm.row_gear[flat]] = 4
+    typ[asm.row_rack[flat]] = 5
     for k, rr in enumerate(flat):  # assembly-time tables, not the time loop
         if rr < n1:
-            a[:, k], b[:, k] = p1.a[:, rr], p1.b[:, rr]
+            a[:, k], b[:, k, :3] = p1.a[:, rr], p1.b[:, rr]
             if asm.row_angle[rr]:
                 si[:, k] = p1.c[:, rr]
+            if coupler[k]:
+                # gear: a, s_i = n1, n2 of gear a; b = (b_a, n2_b, b_b, ratio, m); s_j = n1_b.
+                # rack: a, s_i = n1, n2 of the pinion; b = (b_p, radius, x0); s_j = u_rack
+                x = p1.x[:, rr]
+                si[:, k] = p1.c[:, rr]
+                sj[:, k] = x[:, 0:3]
+                if asm.row_gear[rr]:
+                    b[:, k, 3:6], b[:, k, 6:9], b[:, k, 9:11] = x[:, 3:6], x[:, 6:9], x[:, 9:11]
+                else:
+                    b[:, k, 3:5] = x[:, 3:5]
         else:
             q = rr - n1
             a[:, k], si[:, k], sj[:, k] = p2.a[:, q], p2.si[:, q], p2.sj[:, q]
     shp = np.shape(rows)
     return (_i64(typ.reshape(shp)), _i64(asm.row_bi[flat].reshape(shp)),
             _i64(asm.row_bj[flat].reshape(shp)), a.reshape(S, *shp, 3),
-            b.reshape(S, *shp, 3), si.reshape(S, *shp, 3), sj.reshape(S, *shp, 3))
+            b.reshape(S, *shp, wb), si.reshape(S, *shp, 3), sj.reshape(S, *shp, 3))
 
 
 def _pack(bm):
