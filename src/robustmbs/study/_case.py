@@ -84,6 +84,20 @@ def _factory(spec: str, base_dir: Path | None) -> Any:
     return fn
 
 
+def _model_file(file: str, arguments: dict[str, Any], base_dir: Path | None) -> mb.Model:
+    """The model of the model file ``file`` (relative to the case file's folder), with
+    ``arguments`` overriding its parameters."""
+    path = Path(file)
+    if not path.is_absolute():
+        path = (Path.cwd() if base_dir is None else base_dir) / path
+    try:
+        return mb.load_model(path, **arguments).model
+    except InputError as err:
+        # the loader names its overrides `overrides`; here they are the case's `model.arguments`
+        raise InputError([f"`model.file` = {file!r}: " + p.replace("`overrides`", "`model.arguments`")
+                          for p in err.problems]) from None
+
+
 def _model_of(built: Any, spec: str) -> mb.Model:
     model = built if isinstance(built, mb.Model) else getattr(built, "model", None)
     if not isinstance(model, mb.Model):
@@ -291,7 +305,7 @@ class Case:
     def describe(self) -> dict[str, Any]:
         """The case's names, units, bounds and targets (``summary.json["case"]``)."""
         return {
-            "model": self.config.model.factory,
+            "model": self.config.model.source,
             "design_variables": [
                 {"name": v.name, "units": v.units, "lower": v.lower, "upper": v.upper, "init": v.init,
                  "cov": v.cov, "targets": [f"{t.quantity} of {t.name}" + ("" if t.component is None else
@@ -344,18 +358,21 @@ def build_case(config: CaseConfig, base_dir: str | Path | None = None) -> Case:
     if not isinstance(config, CaseConfig):
         raise InputError(f"`config` must be a CaseConfig (see load_config), got {type(config).__name__}")
     base = None if base_dir is None else Path(base_dir).resolve()
-    spec = config.model.factory
-    fn = _factory(spec, base)
-    try:
-        built = fn(**config.model.arguments)
-    except InputError as err:
-        raise InputError(f"`model.arguments`: the factory {spec!r} refused them: {err}") from None
-    except TypeError as err:
-        raise InputError(f"`model.arguments` of {spec!r}: {err}") from None
-    except Exception as err:  # a user's factory may fail in any way: say which and with what
-        raise InputError(f"`model.arguments`: the factory {spec!r} failed with {config.model.arguments!r}: "
-                         f"{type(err).__name__}: {err}") from None
-    model = _model_of(built, spec)
+    spec = config.model.source
+    if config.model.file is not None:
+        model = _model_file(config.model.file, config.model.arguments, base)
+    else:
+        fn = _factory(spec, base)
+        try:
+            built = fn(**config.model.arguments)
+        except InputError as err:
+            raise InputError(f"`model.arguments`: the factory {spec!r} refused them: {err}") from None
+        except TypeError as err:
+            raise InputError(f"`model.arguments` of {spec!r}: {err}") from None
+        except Exception as err:  # a user's factory may fail in any way: say which and with what
+            raise InputError(f"`model.arguments`: the factory {spec!r} failed with {config.model.arguments!r}: "
+                             f"{type(err).__name__}: {err}") from None
+        model = _model_of(built, spec)
     try:
         asm = model.assemble()
     except InputError as err:

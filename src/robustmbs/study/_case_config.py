@@ -13,7 +13,8 @@ Sections
 ``[model]``
     ``factory``: a built-in (``"reference_vehicle"``, ``"quarter_car"``) or
     ``"package.module:function"`` (a module on the path or next to the case file), and its
-    keyword ``arguments``.
+    keyword ``arguments``; or ``file``: a model file (TOML, ``docs/tutorials/model-files.md``)
+    relative to the case file's folder, ``arguments`` overriding its ``[parameters]``.
 ``[uncertainty]``
     ``level`` and tables keyed by shell-style name patterns: ``bodies`` (maximum-entropy
     random rigid body: ``mass_cov``, ``com_halfwidth``, ``inertia_dispersion``),
@@ -89,15 +90,43 @@ class _Section(BaseModel):
 
 
 class ModelConfig(_Section):
-    """The model: a factory and its keyword arguments."""
+    """The model: a factory and its keyword arguments, or a model file (TOML, path relative
+    to the case file's folder) and the parameters of its ``[parameters]`` table that
+    ``arguments`` override. Neither given: the reference vehicle's factory."""
 
-    factory: str = "reference_vehicle"
+    factory: str | None = None
+    file: str | None = None
     arguments: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_factory(cls, data: Any) -> Any:
+        if isinstance(data, dict) and data.get("factory") is None and data.get("file") is None:
+            data = {**data, "factory": "reference_vehicle"}
+        return data
+
+    @model_validator(mode="after")
+    def _one_source(self) -> ModelConfig:
+        if self.factory is not None and self.file is not None:
+            raise ValueError("give `factory` (a Python function) or `file` (a model file), not both")
+        return self
+
+    @field_validator("file")
+    @classmethod
+    def _file(cls, v: str | None) -> str | None:
+        if v is not None and not v.strip():
+            raise ValueError("must be the path of a model file (TOML), relative to the case file's folder")
+        return v
+
+    @property
+    def source(self) -> str:
+        """The factory's name or ``file:<path>`` (for summaries and messages)."""
+        return self.factory if self.factory is not None else f"file:{self.file}"
 
     @field_validator("factory")
     @classmethod
-    def _factory(cls, v: str) -> str:
-        if v in BUILTIN_FACTORIES:
+    def _factory(cls, v: str | None) -> str | None:
+        if v is None or v in BUILTIN_FACTORIES:
             return v
         module, sep, fn = v.partition(":")
         if not sep or not module or not fn.isidentifier() or not all(p.isidentifier() for p in module.split(".")):
