@@ -15,6 +15,7 @@ nav:
   - Tutorials:
       - Overview: tutorials/index.md
       - A model of your own: tutorials/own-model.md
+      - A model as a file: tutorials/model-files.md
       - A robust-design case: tutorials/cases.md
       - The uncertainty model: tutorials/uncertainty.md
   - Architecture: architecture.md
