@@ -281,14 +281,14 @@ def test_quarter_car_equals_numpy():
 
 def test_fallback_to_numpy_is_reported():
     # Elements given by Python callables cannot run compiled: the numpy path runs and
-    # stats say why; energies likewise.
+    # stats say why. Energies run compiled (tests/multibody/test_compiled_outputs.py).
     m = _double_pendulum()
     m.add_force(mb.Actuator(m.bodies[0], (0.5, 0, 0), force=lambda t, P, V: -0.1 * V,
                             name="drag"))
     res = mb.simulate(m, method="rk4-numba", t_end=0.01, dt=1e-3)
     assert res.stats["kernel"].startswith("numpy (fallback: actuator 'drag'")
     res = mb.simulate(_double_pendulum(), method="rk4-numba", t_end=0.01, dt=1e-3, energies=True)
-    assert "energies" in res.stats["kernel"]
+    assert res.stats["kernel"] == "numba"
     assert np.all(np.isfinite(res.energy()))
 
 

@@ -1003,6 +1003,8 @@ class BoundModel:
         self.sp_c = params.spring["damping"]
         self.sp_l0 = params.spring["rest_length"]
         self.sp_laws = [(k, f.law) for k, f in enumerate(sp) if f.law is not None]
+        # 1 for the linear spring-dampers, 0 for those with a callable law (energy bookkeeping)
+        self._sp_linear = np.array([f.law is None for f in sp], dtype=float)
         ca = asm.cartesians
         self.ca_i, self.ca_si = lp([f.body_i for f in ca], [f.point_i for f in ca])
         self.ca_j, self.ca_sj = lp([f.body_j for f in ca], [f.point_j for f in ca])
@@ -1454,7 +1456,16 @@ class BoundModel:
 
     # -- energies -------------------------------------------------------------------------
     def energies(self, st: State, kin: Kinematics) -> dict[str, np.ndarray]:
-        """Kinetic, gravitational and elastic (linear elements) energies [J], (S,) each."""
+        """Kinetic, gravitational and elastic energies [J], (S,) each, and their total.
+
+        Elastic: every element that stores energy, linear point-to-point and Cartesian
+        springs, bushings (``e^T K e / 2`` of the 6-vector deflection), the spring laws of
+        nonlinear point-to-point and torsional elements (the exact integral of each law,
+        :meth:`Law.potential`: piecewise for tables and bump stops). A spring-damper with a
+        Python-callable ``law`` stores no energy here: its work is counted as input
+        (:meth:`input_power`), since a callable's split into stored and dissipated energy
+        is unknown.
+        """
         r, R, _, _ = self._full(st, kin)
         kinetic = 0.5 * np.sum(self.m * _dot(st.v, st.v), -1) + 0.5 * np.sum(
             _dot(st.w, np.einsum("sbij,sbj->sbi", self.J, st.w)), -1
@@ -1465,7 +1476,7 @@ class BoundModel:
             Pi = r[:, self.sp_i] + _mv(R[:, self.sp_i], self.sp_si)
             Pj = r[:, self.sp_j] + _mv(R[:, self.sp_j], self.sp_sj)
             ln = np.linalg.norm(Pj - Pi, axis=-1)
-            el += np.sum(0.5 * self.sp_k * (ln - self.sp_l0) ** 2, -1)
+            el += np.sum(0.5 * self.sp_k * (ln - self.sp_l0) ** 2 * self._sp_linear, -1)
         if len(self.ca_i):
             Pi = r[:, self.ca_i] + _mv(R[:, self.ca_i], self.ca_si)
             Pj = r[:, self.ca_j] + _mv(R[:, self.ca_j], self.ca_sj)
@@ -1519,7 +1530,7 @@ class BoundModel:
             vj = v[:, self.sp_j] + cross(W[:, self.sp_j], _mv(R[:, self.sp_j], self.sp_sj))
             d = Pj - Pi
             rate = _dot(d / np.linalg.norm(d, axis=-1, keepdims=True), vj - vi)
-            out += np.sum(self.sp_c * rate * rate, -1)
+            out += np.sum(self.sp_c * rate * rate * self._sp_linear, -1)
         if len(self.ca_i):
             vi = v[:, self.ca_i] + cross(W[:, self.ca_i], _mv(R[:, self.ca_i], self.ca_si))
             vj = v[:, self.ca_j] + cross(W[:, self.ca_j], _mv(R[:, self.ca_j], self.ca_sj))
@@ -1538,6 +1549,92 @@ class BoundModel:
             for k, f_ in enumerate(self.asm.torsions):
                 for law in f_.dampers:
                     out += law.value(rate[:, k]) * rate[:, k]
+        return out
+
+    def input_power(self, t: float, st: State, kin: Kinematics, drive, lam: np.ndarray) -> np.ndarray:
+        """Power delivered to the model from outside its stored energy [W], (S,).
+
+        ``d(total)/dt + dissipation = input_power`` along any motion that satisfies Eq. (1)
+        (:meth:`energies`, :meth:`dissipation`), with three terms:
+
+        * the constraint forces on the dynamic bodies, ``-lambda^T C x`` (``x`` their
+          velocities, ``C`` the Jacobian of :meth:`constraint_terms`): the work of the
+          driving constraints and of the massless bodies' prescribed motion through the
+          joints; zero for scleronomic ideal joints;
+        * the sources, applied loads, actuators, point-to-point actuators and
+          spring-dampers with a callable ``law``, at their points' velocities;
+        * minus the power of the force elements on the massless bodies (the road moving a
+          tyre spring's end), ``-sum F . v + T . W`` over those bodies.
+
+        Parameters
+        ----------
+        t : float
+            Time [s] (the loads' and actuators' time functions).
+        st : State
+        kin : Kinematics
+            The massless bodies' motion at ``t``.
+        drive : tuple of ndarray
+            The drivers' values ``f, df, ddf`` at ``t``, (S, n_drivers) each.
+        lam : ndarray, shape (S, n_rows)
+            Multipliers of :meth:`accelerations` at this state.
+
+        Returns
+        -------
+        ndarray, shape (S,)
+
+        Notes
+        -----
+        Joint friction (:class:`~robustmbs.multibody.JointFriction`) is not in the balance.
+        """
+        r, R, v, W = self._full(st, kin)
+        S, nd, nb = self.n_samples, self.nd, self.nb
+        out = np.zeros(S)
+        if self.n_rows:
+            _, C, _, _ = self.constraint_terms(drive, r, R, v, W, kin)
+            x = np.concatenate([st.v, st.w], -1).reshape(S, 6 * nd)
+            out -= np.einsum("sr,srk,sk->s", lam, C, x)
+
+        def vel(b, s):
+            sw = _mv(R[:, b], s)
+            return v[:, b] + cross(W[:, b], sw)
+
+        # sources on every body (those on massless bodies cancel with the term below)
+        if len(self.ld_b):
+            sc = self._load_scales(t)
+            Rb = R[:, self.ld_b]
+            Fv = np.where(self.ld_follow[:, None], _mv(Rb, self.ld_F), self.ld_F) * sc[..., None]
+            Tv = np.where(self.ld_follow[:, None], _mv(Rb, self.ld_T), self.ld_T) * sc[..., None]
+            out += np.sum(_dot(Fv, vel(self.ld_b, self.ld_s)) + _dot(Tv, W[:, self.ld_b]), -1)
+        for k, f in enumerate(self.asm.actuators):
+            b = self.ac_b[k : k + 1]
+            sw = _mv(R[:, b], self.ac_s[:, k : k + 1])
+            P, vP = (r[:, b] + sw)[:, 0], vel(b, self.ac_s[:, k : k + 1])[:, 0]
+            if f.force is not None:
+                out += _dot(np.broadcast_to(np.asarray(f.force(t, P, vP), dtype=float), (S, 3)), vP)
+            if f.torque is not None:
+                tv = np.broadcast_to(np.asarray(f.torque(t, P, vP), dtype=float), (S, 3))
+                out += _dot(tv, W[:, b[0]])
+        callables = [(k, law) for k, law in self.sp_laws]
+        if callables:
+            Pi = r[:, self.sp_i] + _mv(R[:, self.sp_i], self.sp_si)
+            Pj = r[:, self.sp_j] + _mv(R[:, self.sp_j], self.sp_sj)
+            d = Pj - Pi
+            ln = np.linalg.norm(d, axis=-1)
+            rate = _dot(d / np.maximum(ln, 1e-300)[..., None],
+                        vel(self.sp_j, self.sp_sj) - vel(self.sp_i, self.sp_si))
+            for k, law in callables:  # the tension's power: -ten * rate
+                ten = np.asarray(law(ln[:, k] - self.sp_l0[:, k], rate[:, k]), dtype=float)
+                out -= ten * rate[:, k]
+        for k, f in enumerate(self.asm.p2p):
+            bi, bj = self.pa_i[k : k + 1], self.pa_j[k : k + 1]
+            si, sj = self.pa_si[:, k : k + 1], self.pa_sj[:, k : k + 1]
+            d = (r[:, bj] + _mv(R[:, bj], sj) - r[:, bi] - _mv(R[:, bi], si))[:, 0]
+            ln = np.linalg.norm(d, axis=-1)
+            rate = _dot(d / ln[..., None], (vel(bj, sj) - vel(bi, si))[:, 0])
+            out -= np.broadcast_to(np.asarray(f.force(t, ln, rate), dtype=float), (S,)) * rate
+        if nb > nd:
+            F, T = self.forces(t, r, R, v, W)
+            out -= np.sum(_dot(F[:, nd:nb], v[:, nd:nb]) + _dot(T[:, nd:nb], W[:, nd:nb]), -1)
         return out
 
     def joint_reactions(self, st: State, kin: Kinematics, lam: np.ndarray):

@@ -73,7 +73,12 @@ us per step against 16 ms on the numpy path (134x), the same positions to 2e-17 
 
 Not supported (the caller falls back to numpy and says why, see :func:`unsupported_reason`):
 force elements given by Python callables (actuators, point-to-point actuators, spring-dampers
-with a nonlinear ``law``: the slow escape hatch) and saved energies.
+with a nonlinear ``law``: the slow escape hatch) and joint friction.
+
+Energies and reactions: the kernel saves the states and multipliers at the output times and
+integrates the dissipated and input work as two more states of its RK4 step
+(:func:`_powers` at every stage); ``simulate`` evaluates the stored energies and the joint
+reactions from the saved states with the numpy path's own functions.
 """
 
 from __future__ import annotations
@@ -730,7 +735,12 @@ def _law_sum(LW, q0, q1, x):
 @numba.njit(**_JIT_LOOP)
 def _forces(nd, IN, FE, rA, RA, vA, WA, F, T, f):
     """World forces at the centres of mass and torques about them (BoundModel.forces);
-    ``f`` the drive row, whose columns after the drivers' are the loads' time functions."""
+    ``f`` the drive row, whose columns after the drivers' are the loads' time functions.
+
+    The elements' forces on the massless bodies and the ground (rows ``nd ..`` of F, T)
+    are kept too: :func:`_powers` takes the work the massless bodies' motion does on the
+    elements from them (the dynamics reads rows ``< nd`` only). Applied loads act on
+    dynamic bodies only (on a massless body they do nothing)."""
     m, _, _, g = IN
     (sp_i, sp_j, sp_si, sp_sj, sp_k, sp_c, sp_l0,
      ca_i, ca_j, ca_f, ca_si, ca_sj, ca_k, ca_c, ca_d0,
@@ -756,12 +766,10 @@ def _forces(nd, IN, FE, rA, RA, vA, WA, F, T, f):
         u = _sc(1.0 / max(ln, 1e-300), d)
         ten = sp_k[e] * (ln - sp_l0[e]) + sp_c[e] * _dot(u, _sub(vj, vi))
         fj = _sc(-ten, u)
-        if i < nd:
-            _acci(F, i, _sc(-1.0, fj))
-            _acci(T, i, _cross(swi, _sc(-1.0, fj)))
-        if j < nd:
-            _acci(F, j, fj)
-            _acci(T, j, _cross(swj, fj))
+        _acci(F, i, _sc(-1.0, fj))
+        _acci(T, i, _cross(swi, _sc(-1.0, fj)))
+        _acci(F, j, fj)
+        _acci(T, j, _cross(swj, fj))
     for e in range(ca_i.shape[0]):
         i, j, fr = ca_i[e], ca_j[e], ca_f[e]
         swi = _mvi(RA, i, _g3(ca_si, e))
@@ -774,12 +782,10 @@ def _forces(nd, IN, FE, rA, RA, vA, WA, F, T, f):
         fl = (ca_k[e, 0] * dl[0] + ca_c[e, 0] * dd[0], ca_k[e, 1] * dl[1] + ca_c[e, 1] * dd[1],
               ca_k[e, 2] * dl[2] + ca_c[e, 2] * dd[2])
         fj = _sc(-1.0, _mvi(RA, fr, fl))
-        if i < nd:
-            _acci(F, i, _sc(-1.0, fj))
-            _acci(T, i, _cross(swi, _sc(-1.0, fj)))
-        if j < nd:
-            _acci(F, j, fj)
-            _acci(T, j, _cross(swj, fj))
+        _acci(F, i, _sc(-1.0, fj))
+        _acci(T, i, _cross(swi, _sc(-1.0, fj)))
+        _acci(F, j, fj)
+        _acci(T, j, _cross(swj, fj))
     for e in range(bu_i.shape[0]):
         i, j = bu_i[e], bu_j[e]
         swi = _mvi(RA, i, _g3(bu_si, e))
@@ -810,14 +816,12 @@ def _forces(nd, IN, FE, rA, RA, vA, WA, F, T, f):
             w5 += bu_K[e, 5, c] * ex[c] + bu_C[e, 5, c] * edx[c]
         fj = _sc(-1.0, _mvi(RA, i, (w0, w1, w2)))
         tj = _sc(-1.0, _mvi(RA, i, (w3, w4, w5)))
-        if i < nd:
-            _acci(F, i, _sc(-1.0, fj))
-            _acci(T, i, _cross(swi, _sc(-1.0, fj)))
-            _acci(T, i, _sc(-1.0, tj))
-        if j < nd:
-            _acci(F, j, fj)
-            _acci(T, j, _cross(swj, fj))
-            _acci(T, j, tj)
+        _acci(F, i, _sc(-1.0, fj))
+        _acci(T, i, _cross(swi, _sc(-1.0, fj)))
+        _acci(T, i, _sc(-1.0, tj))
+        _acci(F, j, fj)
+        _acci(T, j, _cross(swj, fj))
+        _acci(T, j, tj)
     for e in range(ld_b.shape[0]):
         b = ld_b[e]
         sc = f[ld_col[e]]
@@ -845,12 +849,10 @@ def _forces(nd, IN, FE, rA, RA, vA, WA, F, T, f):
         ten = (_law_sum(LW, nl_L[e, 0], nl_L[e, 1], ln - nl_l0[e])
                + _law_sum(LW, nl_L[e, 1], nl_L[e, 2], rate))
         fj = _sc(-ten, u)
-        if i < nd:
-            _acci(F, i, _sc(-1.0, fj))
-            _acci(T, i, _cross(swi, _sc(-1.0, fj)))
-        if j < nd:
-            _acci(F, j, fj)
-            _acci(T, j, _cross(swj, fj))
+        _acci(F, i, _sc(-1.0, fj))
+        _acci(T, i, _cross(swi, _sc(-1.0, fj)))
+        _acci(F, j, fj)
+        _acci(T, j, _cross(swj, fj))
     for e in range(to_i.shape[0]):
         i, j = to_i[e], to_j[e]
         a = _mvi(RA, i, _g3(to_a, e))
@@ -865,10 +867,101 @@ def _forces(nd, IN, FE, rA, RA, vA, WA, F, T, f):
         tau = (_law_sum(LW, to_L[e, 0], to_L[e, 1], th)
                + _law_sum(LW, to_L[e, 1], to_L[e, 2], rate))
         tj = _sc(tau, gv)
-        if i < nd:
-            _acci(T, i, _sc(-1.0, tj))
-        if j < nd:
-            _acci(T, j, tj)
+        _acci(T, i, _sc(-1.0, tj))
+        _acci(T, j, tj)
+
+
+@numba.njit(**_JIT_LOOP)
+def _powers(nd, nb, FE, wk, lam, v, w, f):
+    """Dissipated and input power [W] of one sample at the state of the last
+    :func:`_accelerations` call (its body arrays, forces, rows and multipliers ``lam`` in
+    ``wk``; ``v, w`` the dynamic bodies' velocities it was called with):
+    ``BoundModel.dissipation`` and ``BoundModel.input_power``, their oracles."""
+    rA, RA, vA, WA, F, T, Cb, Cbod = wk[0], wk[1], wk[2], wk[3], wk[4], wk[5], wk[6], wk[7]
+    (sp_i, sp_j, sp_si, sp_sj, _sp_k, sp_c, _sp_l0,
+     ca_i, ca_j, ca_f, ca_si, ca_sj, _ca_k, ca_c, _ca_d0,
+     bu_i, bu_j, bu_si, bu_sj, _bu_K, bu_C, _bu_R0, _Rrel, _dR,
+     ld_b, ld_s, ld_F, ld_T, ld_fol, ld_col,
+     nl_i, nl_j, nl_si, nl_sj, _nl_l0, nl_L,
+     to_i, to_j, to_a, to_b, to_c, _to_th0, to_L,
+     lw_kind, lw_par, lw_off, lw_cnt, lw_x, lw_y, lw_m) = FE
+    LW = (lw_kind, lw_par, lw_off, lw_cnt, lw_x, lw_y, lw_m)
+    pin = 0.0
+    # the constraint forces on the dynamic bodies: -lambda . (C x)
+    for k in range(lam.shape[0]):
+        cx = 0.0
+        for side in range(2):
+            b = Cbod[k, side]
+            if b >= 0:
+                for m in range(3):
+                    cx += Cb[k, side, m] * v[b, m] + Cb[k, side, 3 + m] * w[b, m]
+        pin -= lam[k] * cx
+    # the elements' forces on the massless bodies, moved by the drive
+    for b in range(nd, nb):
+        pin -= _dot(_g3(F, b), _g3(vA, b)) + _dot(_g3(T, b), _g3(WA, b))
+    for e in range(ld_b.shape[0]):
+        b = ld_b[e]
+        if b < nd:
+            sc = f[ld_col[e]]
+            if ld_fol[e]:
+                Fv = _sc(sc, _mvi(RA, b, _g3(ld_F, e)))
+                Tv = _sc(sc, _mvi(RA, b, _g3(ld_T, e)))
+            else:
+                Fv = _sc(sc, _g3(ld_F, e))
+                Tv = _sc(sc, _g3(ld_T, e))
+            sw = _mvi(RA, b, _g3(ld_s, e))
+            vP = _add(_g3(vA, b), _cross(_g3(WA, b), sw))
+            pin += _dot(Fv, vP) + _dot(Tv, _g3(WA, b))
+    pd = 0.0
+    for e in range(sp_i.shape[0]):
+        i, j = sp_i[e], sp_j[e]
+        swi = _mvi(RA, i, _g3(sp_si, e))
+        swj = _mvi(RA, j, _g3(sp_sj, e))
+        d = _sub(_add(_g3(rA, j), swj), _add(_g3(rA, i), swi))
+        vi = _add(_g3(vA, i), _cross(_g3(WA, i), swi))
+        vj = _add(_g3(vA, j), _cross(_g3(WA, j), swj))
+        rate = _dot(_sc(1.0 / math.sqrt(_dot(d, d)), d), _sub(vj, vi))
+        pd += sp_c[e] * rate * rate
+    for e in range(ca_i.shape[0]):
+        i, j, fr = ca_i[e], ca_j[e], ca_f[e]
+        swi = _mvi(RA, i, _g3(ca_si, e))
+        swj = _mvi(RA, j, _g3(ca_sj, e))
+        vi = _add(_g3(vA, i), _cross(_g3(WA, i), swi))
+        vj = _add(_g3(vA, j), _cross(_g3(WA, j), swj))
+        dd = _mtvi(RA, fr, _sub(vj, vi))
+        pd += ca_c[e, 0] * dd[0] * dd[0] + ca_c[e, 1] * dd[1] * dd[1] + ca_c[e, 2] * dd[2] * dd[2]
+    for e in range(bu_i.shape[0]):
+        i, j = bu_i[e], bu_j[e]
+        swi = _mvi(RA, i, _g3(bu_si, e))
+        swj = _mvi(RA, j, _g3(bu_sj, e))
+        vi = _add(_g3(vA, i), _cross(_g3(WA, i), swi))
+        vj = _add(_g3(vA, j), _cross(_g3(WA, j), swj))
+        ed3 = _mtvi(RA, i, _sub(vj, vi))
+        ew3 = _mtvi(RA, i, _sub(_g3(WA, j), _g3(WA, i)))
+        edx = (ed3[0], ed3[1], ed3[2], ew3[0], ew3[1], ew3[2])
+        for a in range(6):
+            for c in range(6):
+                pd += edx[a] * bu_C[e, a, c] * edx[c]
+    for e in range(nl_i.shape[0]):
+        i, j = nl_i[e], nl_j[e]
+        swi = _mvi(RA, i, _g3(nl_si, e))
+        swj = _mvi(RA, j, _g3(nl_sj, e))
+        d = _sub(_add(_g3(rA, j), swj), _add(_g3(rA, i), swi))
+        vi = _add(_g3(vA, i), _cross(_g3(WA, i), swi))
+        vj = _add(_g3(vA, j), _cross(_g3(WA, j), swj))
+        rate = _dot(_sc(1.0 / max(math.sqrt(_dot(d, d)), 1e-300), d), _sub(vj, vi))
+        pd += _law_sum(LW, nl_L[e, 1], nl_L[e, 2], rate) * rate
+    for e in range(to_i.shape[0]):
+        i, j = to_i[e], to_j[e]
+        a = _mvi(RA, i, _g3(to_a, e))
+        c = _mvi(RA, i, _g3(to_c, e))
+        b = _mvi(RA, j, _g3(to_b, e))
+        x = _dot(a, b)
+        y = _dot(c, b)
+        gv = _sc(1.0 / (x * x + y * y), _sub(_sc(x, _cross(c, b)), _sc(y, _cross(a, b))))
+        rate = _dot(gv, _sub(_g3(WA, i), _g3(WA, j)))
+        pd += _law_sum(LW, to_L[e, 1], to_L[e, 2], rate) * rate
+    return pd, pin
 
 
 @numba.njit(**_JIT_LOOP)
@@ -1086,9 +1179,11 @@ def _kin_table(nb, KN, f, df, ddf, kwk, tab):
 @numba.njit(**_JIT)
 def _sample_chunk(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf, tab, kfail,
                   save_every, saved, pt_b, pt_s, o_r, o_p, o_v, o_w, o_a, o_dw,
-                  o_ppos, o_pvel, o_pacc, o_lam, tol, status, drift, t0):
+                  o_ppos, o_pvel, o_pacc, o_lam, tol, status, drift, t0, en, o_en):
     """Advance one sample by ``nc`` steps from step ``step0``; outputs written in place.
-    ``tab`` and ``kfail`` are the massless bodies' motion over the chunk (:func:`_kin_table`)."""
+    ``tab`` and ``kfail`` are the massless bodies' motion over the chunk (:func:`_kin_table`).
+    ``en`` (4,): the dissipated and input work [J] so far and the two powers [W] at the
+    current state; ``o_en`` (n_out, 2) their saved work, or (0, 2) when not wanted."""
     if status[0] != STATUS_OK:
         return
     nr = CN[0].shape[0]
@@ -1112,14 +1207,20 @@ def _sample_chunk(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf,
     rk = (kp0, kp1, kp2, kp3, k2, k3, k4, r2, p2, v2, w2, r3, p3, v3, w3, r4, p4, v4, w4)
     _steps(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf, tab, kfail,
            save_every, saved, pt_b, pt_s, o_r, o_p, o_v, o_w, o_a, o_dw, o_ppos, o_pvel,
-           o_pacc, o_lam, tol, status, drift, t0, wk, lam, rk)
+           o_pacc, o_lam, tol, status, drift, t0, wk, lam, rk, en, o_en)
 
 
 @numba.njit(**_JIT_LOOP)
 def _steps(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf, tab, kfail,
            save_every, saved, pt_b, pt_s, o_r, o_p, o_v, o_w, o_a, o_dw, o_ppos, o_pvel,
-           o_pacc, o_lam, tol, status, drift, t0, wk, lam, rk):
-    """The time loop of :func:`_sample_chunk`, on its work arrays (no allocation)."""
+           o_pacc, o_lam, tol, status, drift, t0, wk, lam, rk, en, o_en):
+    """The time loop of :func:`_sample_chunk`, on its work arrays (no allocation).
+
+    With ``o_en`` not empty, the dissipated and input work ride along as two more states
+    of the same RK4 step (their powers at each stage, :func:`_powers`), so that
+    ``E(t) + W_diss(t) - W_in(t) = E(0)`` holds to the integrator's accuracy."""
+    works = o_en.shape[0] > 0
+    pd2 = pi2 = pd3 = pi3 = 0.0
     tr, tR, tv, tW, ta, tal = tab
     kp0, kp1, kp2, kp3, k2, k3, k4, r2, p2, v2, w2, r3, p3, v3, w3, r4, p4, v4, w4 = rk
     nr = CN[0].shape[0]
@@ -1145,15 +1246,23 @@ def _steps(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf, tab, k
         k1v, k1w = acc[:, :3], acc[:, 3:]
         _stage(hh, r, p, v, w, v, kp0, k1v, k1w, r2, p2, v2, w2)
         ok = _accelerations(nd, nb, IN, CN, FE, r2, p2, v2, w2, kin_m, f[im], df[im], ddf[im],
-                            wk, k2, lam, False)
+                            wk, k2, lam, _rt(False))
+        if works:
+            pd2, pi2 = _powers(nd, nb, FE, wk, lam, v2, w2, f[im])
         _qkin(p2, w2, kp1)
         _stage(hh, r, p, v, w, v2, kp1, k2[:, :3], k2[:, 3:], r3, p3, v3, w3)
         ok &= _accelerations(nd, nb, IN, CN, FE, r3, p3, v3, w3, kin_m, f[im], df[im],
-                             ddf[im], wk, k3, lam, False)
+                             ddf[im], wk, k3, lam, _rt(False))
+        if works:
+            pd3, pi3 = _powers(nd, nb, FE, wk, lam, v3, w3, f[im])
         _qkin(p3, w3, kp2)
         _stage(h, r, p, v, w, v3, kp2, k3[:, :3], k3[:, 3:], r4, p4, v4, w4)
         ok &= _accelerations(nd, nb, IN, CN, FE, r4, p4, v4, w4, kin_e, f[ie], df[ie],
-                             ddf[ie], wk, k4, lam, False)
+                             ddf[ie], wk, k4, lam, _rt(False))
+        if works:
+            pd4, pi4 = _powers(nd, nb, FE, wk, lam, v4, w4, f[ie])
+            en[0] += c * (en[2] + 2 * pd2 + 2 * pd3 + pd4)
+            en[1] += c * (en[3] + 2 * pi2 + 2 * pi3 + pi4)
         _qkin(p4, w4, kp3)
         big = 0.0
         for b in range(nd):
@@ -1181,11 +1290,13 @@ def _steps(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf, tab, k
         drift[0] = max(drift[0], ep)
         drift[1] = max(drift[1], ev)
         ok &= _accelerations(nd, nb, IN, CN, FE, r, p, v, w, kin_e, f[ie], df[ie], ddf[ie],
-                             wk, acc, lam, True)
+                             wk, acc, lam, _rt(True))
         if not ok:
             status[0] = STATUS_DIVERGED
             drift[2] = t0 + (n + 1) * h
             return
+        if works:  # the first stage's powers of the next step, at the projected state
+            en[2], en[3] = _powers(nd, nb, FE, wk, lam, v, w, f[ie])
         if (n + 1) % save_every == 0:
             j = (n + 1) // save_every
             for q in range(saved.shape[0]):
@@ -1201,6 +1312,9 @@ def _steps(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf, tab, k
             if o_lam.shape[0]:
                 for k in range(nr):
                     o_lam[j, k] = lam[k]
+            if works:
+                o_en[j, 0] = en[0]
+                o_en[j, 1] = en[1]
             if n_pts:
                 _fill(nd, r, p, v, w, kin_e, rA, RA, vA, WA)
             for q in range(n_pts):
@@ -1225,7 +1339,7 @@ def _steps(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf, tab, k
 @numba.njit(**_JIT)
 def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, acc, step0, nc,
                  h, f, df, ddf, save_every, saved, pt_b, pt_s, o_r, o_p, o_v, o_w, o_a, o_dw,
-                 o_ppos, o_pvel, o_pacc, o_lam, tol, status, drift, t0):
+                 o_ppos, o_pvel, o_pacc, o_lam, tol, status, drift, t0, en, o_en):
     """:func:`_sample_chunk` for the samples of groups ``g0 <= g < g1``; per-sample arrays
     sliced here.
 
@@ -1282,7 +1396,8 @@ def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, 
             _sample_chunk(nd, nb, INs, CNs, FEs, r[s], p[s], v[s], w[s], acc[s], step0, nc, h,
                           f[s], df[s], ddf[s], tab, kfail, save_every, saved, pt_b, pt_s[s],
                           o_r[s], o_p[s], o_v[s], o_w[s], o_a[s], o_dw[s], o_ppos[s],
-                          o_pvel[s], o_pacc[s], o_lam[s], tol, status[s:s + 1], drift[s], t0)
+                          o_pvel[s], o_pacc[s], o_lam[s], tol, status[s:s + 1], drift[s], t0,
+                          en[s], o_en[s])
 
 
 # ---------------------------------------------------------------------------------------
@@ -1458,7 +1573,9 @@ def _fd_batch(s0, s1, job, nd, nb, IN, CN, KN, FE, st0, N, drv, num, pts, out, C
     KH, CH, BH, DZ, DV, DU = out
     (wk, kwk, kin0, kin1, r, p, v, w, x6, acc, lam, zp, zm, g0, yp, ym, fd, Jm, piv, Rrel,
      dR) = work
-    nr, nf, nu, npt = ctyp.shape[0], N.shape[2], F0.shape[1], pt_b.shape[0]
+    # the inputs are the drivers' motions (``fd``'s columns, as ``_columns_numpy``): the
+    # drive's further columns are the applied loads' time functions, held at t
+    nr, nf, nu, npt = ctyp.shape[0], N.shape[2], fd.shape[1], pt_b.shape[0]
     h2 = 2.0 * eps
     lin = job == FD_LINEAR or job == FD_VELOCITY
     first = 2 * nf if job == FD_VELOCITY else 0
@@ -1616,7 +1733,9 @@ def unsupported_reason(bm, *, energies: bool = False) -> str | None:
     ----------
     bm : BoundModel
     energies : bool
-        Whether energies are to be saved (the kernel does not compute them).
+        Whether energies are to be saved; accepted for every model the kernel runs (the
+        kernel integrates the dissipated and input work, ``simulate`` evaluates the stored
+        energies at the saved states), kept for the callers that pass it.
 
     Returns
     -------
@@ -1630,8 +1749,8 @@ def unsupported_reason(bm, *, energies: bool = False) -> str | None:
     >>> veh = reference_vehicle()
     >>> flat = {n: mb.Signal(np.zeros(2), dt=1.0) for n in veh.inputs}
     >>> bm = veh.model.assemble().bind(inputs=flat)
-    >>> unsupported_reason(bm) is None, unsupported_reason(bm, energies=True)
-    (True, 'energies=True: the kernel does not compute energies')
+    >>> unsupported_reason(bm) is None, unsupported_reason(bm, energies=True) is None
+    (True, True)
     """
     asm = bm.asm
     if getattr(asm, "frictions", None):
@@ -1655,8 +1774,6 @@ def unsupported_reason(bm, *, energies: bool = False) -> str | None:
     if getattr(asm, "frictions", None):
         return (f"joint friction {asm.frictions[0].name!r} needs the reaction fixed point of "
                 "the numpy path")
-    if energies:
-        return "energies=True: the kernel does not compute energies"
     return None
 
 
@@ -1869,7 +1986,7 @@ def _split(gstart, n_threads: int) -> np.ndarray:
 def integrate_rk4(bm, st, acc0, *, t0: float, dt: float, n_steps: int, save_every: int,
                   saved: list[int], points: list, reactions: bool, data: dict,
                   tol: float = 1e-10, progress=None, chunk: int = KERNEL_CHUNK,
-                  threads: int | None = None):
+                  threads: int | None = None, works: np.ndarray | None = None):
     """Run the compiled RK4 loop of ``simulate(method="rk4-numba")`` in place.
 
     Parameters
@@ -1893,6 +2010,11 @@ def integrate_rk4(bm, st, acc0, *, t0: float, dt: float, n_steps: int, save_ever
     threads : int, optional
         Threads over disjoint ranges of sample groups (``_groups``; default: numba's thread
         count, the cores).
+    works : ndarray, shape (S, n_out, 2), optional
+        Filled in place with the dissipated and input work [J] from ``t0`` at the output
+        times (integrated with the state by the same RK4 step); on entry, ``works[:, 0]``
+        holds the dissipated and input *powers* [W] at the initial state
+        (``BoundModel.dissipation`` and ``input_power``), overwritten by zeros.
 
     Returns
     -------
@@ -1921,6 +2043,13 @@ def integrate_rk4(bm, st, acc0, *, t0: float, dt: float, n_steps: int, save_ever
     vel = np.full((S, n_out, npt, 3), np.nan)
     pacc = np.full((S, n_out, npt, 3), np.nan)
     lam = data["lambda"] if reactions else np.zeros((S, 0, bm.n_rows))
+    en = np.zeros((S, 4))
+    if works is None:
+        o_en = np.zeros((S, 0, 2))
+    else:
+        o_en = works
+        en[:, 2:] = works[:, 0]
+        works[:, 0] = 0.0
     status = np.zeros(S, dtype=np.int64)
     drift = np.zeros((S, 3))
     drift[:, 2] = np.nan
@@ -1936,7 +2065,7 @@ def integrate_rk4(bm, st, acc0, *, t0: float, dt: float, n_steps: int, save_ever
         bounds = _split(gstart, n_threads)
         args = (order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, acc, step, nc, float(dt),
                 f, df, ddf, int(save_every), saved_a, pt_b, pt_s, *o, pos, vel, pacc, lam,
-                float(tol), status, drift, float(t0))
+                float(tol), status, drift, float(t0), en, o_en)
         if len(bounds) == 2:
             _batch_chunk(0, len(gstart) - 1, *args)
         else:

@@ -13,8 +13,13 @@ Methods
 ``"rk4-numba"``
     The same RK4 + projection compiled with numba (robustmbs.multibody._kernel), all samples
     advanced together in parallel; equal to ``"rk4"`` to round-off. Falls back to ``"rk4"``
-    for Python-callable force elements or saved energies (``result.stats["kernel"]`` says
-    which ran and why). The first call compiles the kernel (cached on disk afterwards).
+    for Python-callable force elements and joint friction (``result.stats["kernel"]`` says
+    which ran and why). Reactions and energies are computed on this path too: the kernel
+    saves every dynamic body's state and the multipliers at the output times and
+    integrates the dissipated and input work with the state; the reactions and stored
+    energies are evaluated from the saved states by the numpy path's functions, once per
+    output time (``result.stats["outputs_s"]``, their cost). The first call compiles the
+    kernel (cached on disk afterwards).
 ``"generalized-alpha"``
     Implicit Lie-group generalized-alpha method (Chung & Hulbert 1993, J. Appl. Mech.
     60:371-375; Lie-group form of Brüls, Cardona & Arnold 2012, Mech. Mach. Theory
@@ -76,6 +81,11 @@ from robustmbs.multibody._rotations import (
 __all__ = ["METHODS", "SimulationResult", "simulate"]
 
 METHODS = ("rk4", "rk4-numba", "generalized-alpha", "RK45", "DOP853", "Radau", "BDF", "LSODA")
+#: The energy channels saved with ``energies=True`` (``SimulationResult.energy``).
+ENERGY_CHANNELS = ("kinetic", "gravitational", "elastic", "total", "dissipated", "input")
+#: Output times evaluated together by :func:`_outputs_from_states` (bounds the massless
+#: bodies' motion table: 21 floats per time, sample and body).
+_OUTPUT_CHUNK = 256
 
 STATUS_OK = 0
 #: The response became non-finite or grew beyond the model's own bound, or the step puts an
@@ -98,7 +108,8 @@ class SimulationResult:
     data : dict of ndarray
         Channels: ``r``, ``p``, ``v``, ``w``, ``a``, ``dw`` of the saved dynamic bodies
         (S, n_t, n_saved, k); ``point_pos|vel|acc:NAME`` (S, n_t, 3); ``lambda`` (S, n_t, nr)
-        when reactions are saved; ``energy:*`` (S, n_t).
+        and ``reaction_force|torque:JOINT`` (S, n_t, 3) when reactions are saved;
+        ``energy:kinetic|gravitational|elastic|total|dissipated|input`` (S, n_t).
     status : ndarray, shape (n_samples,)
         0 ok; 1 diverged (non-finite, or beyond the model's own bound), or the step is
         outside the explicit integrator's stability region; 3 the step is too coarse for
@@ -170,7 +181,26 @@ class SimulationResult:
         return self._get(f"point_{what}:{name}")
 
     def energy(self, kind: str = "total") -> np.ndarray:
-        """``kinetic``, ``gravitational``, ``elastic`` or ``total`` energy [J]."""
+        """An energy [J] of a run with ``energies=True``, (n_t,) or (S, n_t).
+
+        ``kinetic``, ``gravitational``, ``elastic`` (every element that stores energy:
+        springs, bushings, the integrals of nonlinear spring laws), ``total`` (their sum),
+        ``dissipated`` (the work of every damper since ``t0``, >= 0), ``input`` (the work
+        done on the model since ``t0`` by drivers, the massless bodies' prescribed motion,
+        applied loads and Python-callable elements: ``BoundModel.input_power``), or
+        ``balance``, ``total + dissipated - input - total(t0)``: zero for an exact
+        integration, the integrator's energy error otherwise.
+
+        The works ride along with the state in the RK4 methods (two more states of the
+        same step), so the balance holds to RK4's accuracy, O(h^4); generalized-alpha
+        integrates them by the trapezoidal rule over each step, the scipy methods over
+        the output grid (second order in its step). Joint friction's work is in none of
+        them.
+        """
+        if kind == "balance":
+            tot = self._get("energy:total")
+            return (tot + self._get("energy:dissipated") - self._get("energy:input")
+                    - tot[..., :1])
         return self._get(f"energy:{kind}")
 
     def multipliers(self) -> np.ndarray:
@@ -190,11 +220,6 @@ class SimulationResult:
             if self.bound is not None and joint not in self.bound.asm.joint_names:
                 raise InputError(
                     f"no joint named {joint!r}; joints: {self.bound.asm.joint_names}"
-                )
-            if "lambda" in self.data:
-                raise InputError(
-                    f"joint reactions were not computed by method {self.method!r} (only the "
-                    "multipliers were saved); run with method='rk4' to get `reaction(joint)`"
                 )
             raise InputError("joint reactions were not saved: run with reactions=True")
         return self._get(key), self._get(f"reaction_torque:{joint}")
@@ -274,7 +299,8 @@ def simulate(
         ``{name: (body, point)}``: body points (world, reference configuration; ``None`` for
         the body's actual centre of mass) whose position, velocity and acceleration are saved.
     reactions, energies : bool
-        Save the Lagrange multipliers / the energies.
+        Save the Lagrange multipliers and the joint reactions / the energies, the
+        dissipated and the input work (:meth:`SimulationResult.energy`).
     rho_inf : float
         Spectral radius at infinity of generalized-alpha, in [0, 1].
     rtol, atol : float
@@ -375,10 +401,16 @@ def simulate(
     if reactions:
         data["lambda"] = np.full((S, n_out, bm.n_rows), np.nan)
     if energies:
-        for kname in ("kinetic", "gravitational", "elastic", "total"):
+        for kname in ENERGY_CHANNELS:
             data[f"energy:{kname}"] = np.full((S, n_out), np.nan)
-    # joint reactions go to their own table, merged unless the compiled path ran (it saves
-    # the multipliers alone)
+    # dissipated and input work since t0 (S, 2), advanced with the state
+    works = np.zeros((S, 2))
+
+    def power(t, s, kin, drv, lam):
+        """Dissipated and input power [W], (S, 2)."""
+        return np.stack([bm.dissipation(s, kin), bm.input_power(t, s, kin, drv, lam)], -1)
+    # joint reactions go to their own table, merged at the end (the compiled path fills it
+    # from its saved states)
     reac: dict[str, np.ndarray] = {}
     if reactions:
         for jname in asm.joint_names:
@@ -415,6 +447,8 @@ def simulate(
             e = bm.energies(st, kin)
             for kname, val in e.items():
                 data[f"energy:{kname}"][:, j] = val
+            data["energy:dissipated"][:, j] = works[:, 0]
+            data["energy:input"][:, j] = works[:, 1]
 
     def check(st, t, good):
         x = np.concatenate([st.r, st.v, st.w], -1).reshape(S, -1)
@@ -438,6 +472,7 @@ def simulate(
 
     ref_state = st.copy()
     a0, dw0, lam0 = bm.accelerations(t0, st, kin0, drive0)
+    pw = power(t0, st, kin0, drive0, lam0) if energies else None
     record(0, t0, st, kin0, (a0, dw0), lam0)
     stats: dict[str, Any] = {"n_steps": n_steps, "rhs_evaluations": 1}
     if pre is not None:
@@ -452,10 +487,33 @@ def simulate(
         reason = _kernel.unsupported_reason(bm, energies=energies)
         stats["kernel"] = "numba" if reason is None else f"numpy (fallback: {reason})"
         if reason is None:
+            # reactions and energies need every dynamic body's saved state
+            kdata, ksaved = data, saved
+            if (reactions or energies) and len(saved) < nd:
+                ksaved = list(range(nd))
+                kdata = dict(data)
+                for key, x0 in (("r", st.r), ("p", st.p), ("v", st.v), ("w", st.w),
+                                ("a", a0), ("dw", dw0)):
+                    kdata[key] = np.full((S, n_out, nd, x0.shape[-1]), np.nan)
+                    kdata[key][:, 0] = x0
+            kworks = None
+            if energies:
+                kworks = np.zeros((S, n_out, 2))
+                kworks[:, 0] = pw
             kst, kdp, kdv, kfail = _kernel.integrate_rk4(
                 bm, st, (a0, dw0), t0=t0, dt=dt, n_steps=n_steps, save_every=save_every,
-                saved=saved, points=pts, reactions=reactions, data=data, tol=projection_tol,
-                progress=progress)
+                saved=ksaved, points=pts, reactions=reactions, data=kdata, tol=projection_tol,
+                progress=progress, works=kworks)
+            if kdata is not data:
+                for key in ("r", "p", "v", "w", "a", "dw"):
+                    if key in data:
+                        data[key][:] = kdata[key][:, :, saved]
+            if reactions or energies:
+                import time
+
+                tic = time.perf_counter()
+                _outputs_from_states(bm, t_out, kdata, kworks, reac, data, reactions, energies)
+                stats["outputs_s"] = time.perf_counter() - tic
             drift_p[:], drift_v[:] = kdp, kdv
             for s in np.flatnonzero((kst != 0) & (status == STATUS_OK)):
                 status[s] = STATUS_DIVERGED
@@ -480,7 +538,7 @@ def simulate(
                 get = lambda m, kk=k, kc=kin_c, f=f, df=df, ddf=ddf: (  # noqa: E731
                     kc.at(2 * kk + m), (f[2 * kk + m], df[2 * kk + m], ddf[2 * kk + m]))
                 if method == "rk4":
-                    st = integ(bm, t, dt, st, acc, get)
+                    st, dwork = integ(bm, t, dt, st, acc, get, power if energies else None, pw)
                     stats["rhs_evaluations"] += 3
                 else:
                     st = integ.step(t, st, acc, get)
@@ -493,6 +551,10 @@ def simulate(
                 drift_v[:] = np.maximum(drift_v, np.where(status == 0, ev, 0.0))
                 a1, dw1, lam1 = bm.accelerations(t + dt, st, kin1, drv1)
                 stats["rhs_evaluations"] += 1
+                if energies:  # the works: RK4's own quadrature, or the trapezoid (g.-alpha)
+                    pw1 = power(t + dt, st, kin1, drv1, lam1)
+                    works += dwork if method == "rk4" else 0.5 * dt * (pw + pw1)
+                    pw = pw1
                 if method == "generalized-alpha":
                     integ.accept(a1, dw1)
                 acc = (a1, dw1)
@@ -504,11 +566,20 @@ def simulate(
         if method == "generalized-alpha":
             stats.update(integ.stats)
     elif method != "rk4-numba":
+        last = {"t": t0, "P": pw}
+
+        def trapezoid(t, s, kin, drv, lam):
+            """The works over the output grid (scipy's dense steps are not seen here)."""
+            if energies:
+                P = power(t, s, kin, drv, lam)
+                works[:] += 0.5 * (t - last["t"]) * (last["P"] + P)
+                last["t"], last["P"] = t, P
+
         st = _scipy_integrate(bm, method, t0, dt, n_steps, save_every, st, rtol, atol, record,
-                              status, messages, stats, (drift_p, drift_v))
+                              status, messages, stats, (drift_p, drift_v), trapezoid)
     if progress is not None:
         progress.finish()
-    if reactions and stats.get("kernel") != "numba":
+    if reactions:
         data.update(reac)
     if pre is not None:
         for s in np.flatnonzero(pre.status):
@@ -530,6 +601,44 @@ def simulate(
     )
 
 
+def _outputs_from_states(bm: BoundModel, t_out: np.ndarray, kdata: dict, kworks, reac: dict,
+                         data: dict, reactions: bool, energies: bool) -> None:
+    """Joint reactions and energies of a compiled run from its saved states, in place.
+
+    ``kdata`` holds every dynamic body's ``r, p, v, w`` (S, n_t, nd, k) and ``lambda`` at the
+    output times ``t_out``; ``kworks`` (S, n_t, 2) the dissipated and input work the kernel
+    integrated. The numpy path's own functions (``joint_reactions``, ``energies``) are
+    evaluated once per output time, all samples at once; the massless bodies' motion at
+    those times comes from the kernel's code (``kinematics_numba``), in chunks of
+    :data:`_OUTPUT_CHUNK` times.
+    """
+    from robustmbs.multibody._assembly import Kinematics
+    from robustmbs.multibody._kernel import kinematics_numba
+
+    asm = bm.asm
+    for c0 in range(0, t_out.shape[0], _OUTPUT_CHUNK):
+        tc = t_out[c0:c0 + _OUTPUT_CHUNK]
+        kin_c = Kinematics(*kinematics_numba(bm, tc)) if bm.nk else bm.kinematics(*bm.drive(tc))
+        for q in range(tc.shape[0]):
+            j = c0 + q
+            st = State(*(np.ascontiguousarray(kdata[k][:, j]) for k in ("r", "p", "v", "w")))
+            if not np.all(np.isfinite(st.r)):  # a failed sample: NaN rows, left as they are
+                st = State(*(np.nan_to_num(x) for x in (st.r, st.p, st.v, st.w)))
+                st.p[np.all(st.p == 0.0, axis=-1)] = (1.0, 0.0, 0.0, 0.0)
+            kin = kin_c.at(q)
+            if reactions:
+                rf, rt = bm.joint_reactions(st, kin, kdata["lambda"][:, j])
+                for k, jname in enumerate(asm.joint_names):
+                    reac[f"reaction_force:{jname}"][:, j] = rf[:, k]
+                    reac[f"reaction_torque:{jname}"][:, j] = rt[:, k]
+            if energies:
+                for kname, val in bm.energies(st, kin).items():
+                    data[f"energy:{kname}"][:, j] = val
+    if energies:
+        data["energy:dissipated"][:] = kworks[..., 0]
+        data["energy:input"][:] = kworks[..., 1]
+
+
 def _advance(st: State, h: float, dv, dw, dr=None, dp=None) -> State:
     return State(
         st.r + h * (st.v if dr is None else dr),
@@ -539,21 +648,31 @@ def _advance(st: State, h: float, dv, dw, dr=None, dp=None) -> State:
     )
 
 
-def _rk4(bm: BoundModel, t: float, h: float, st: State, acc, get) -> State:
-    """One classical RK4 step; ``acc`` holds the accelerations at (t, st) (first stage)."""
+def _rk4(bm: BoundModel, t: float, h: float, st: State, acc, get, power=None, p1=None):
+    """One classical RK4 step; ``acc`` holds the accelerations at (t, st) (first stage).
+
+    With ``power(t, state, kin, drive, lam) -> (S, m)`` and its value ``p1`` at (t, st),
+    the integrals of those powers over the step ride along as m more states of the same
+    step; returns the new state and them ((S, m), or None without ``power``)."""
     k1r, k1p, k1v, k1w = st.v, quat_kinematics(st.p, st.w), acc[0], acc[1]
     s2 = _advance(st, 0.5 * h, k1v, k1w, k1r, k1p)
     kin, drv = get(1)
-    k2v, k2w, _ = bm.accelerations(t + 0.5 * h, s2, kin, drv)
+    k2v, k2w, lam2 = bm.accelerations(t + 0.5 * h, s2, kin, drv)
     k2r, k2p = s2.v, quat_kinematics(s2.p, s2.w)
     s3 = _advance(st, 0.5 * h, k2v, k2w, k2r, k2p)
-    k3v, k3w, _ = bm.accelerations(t + 0.5 * h, s3, kin, drv)
+    k3v, k3w, lam3 = bm.accelerations(t + 0.5 * h, s3, kin, drv)
     k3r, k3p = s3.v, quat_kinematics(s3.p, s3.w)
+    work = None
+    if power is not None:
+        work = p1 + 2 * power(t + 0.5 * h, s2, kin, drv, lam2) + 2 * power(
+            t + 0.5 * h, s3, kin, drv, lam3)
     s4 = _advance(st, h, k3v, k3w, k3r, k3p)
     kin, drv = get(2)
-    k4v, k4w, _ = bm.accelerations(t + h, s4, kin, drv)
+    k4v, k4w, lam4 = bm.accelerations(t + h, s4, kin, drv)
     k4r, k4p = s4.v, quat_kinematics(s4.p, s4.w)
     c = h / 6.0
+    if power is not None:
+        work = c * (work + power(t + h, s4, kin, drv, lam4))
     p = st.p + c * (k1p + 2 * k2p + 2 * k3p + k4p)
     p /= np.linalg.norm(p, axis=-1, keepdims=True)
     return State(
@@ -561,7 +680,7 @@ def _rk4(bm: BoundModel, t: float, h: float, st: State, acc, get) -> State:
         p,
         st.v + c * (k1v + 2 * k2v + 2 * k3v + k4v),
         st.w + c * (k1w + 2 * k2w + 2 * k3w + k4w),
-    )
+    ), work
 
 
 class _GeneralizedAlpha:
@@ -651,7 +770,7 @@ class _GeneralizedAlpha:
 
 
 def _scipy_integrate(bm, method, t0, dt, n_steps, save_every, st, rtol, atol, record, status,
-                     messages, stats, drift):
+                     messages, stats, drift, on_output):
     """Error-controlled integration with scipy on the index-1 form + Baumgarte terms.
 
     The drift of the saved states (Baumgarte bounds it, nothing projects it away) is
@@ -699,6 +818,7 @@ def _scipy_integrate(bm, method, t0, dt, n_steps, save_every, st, rtol, atol, re
         drv = tuple(x[0] for x in bm.drive(np.array([sol.t[j]])))
         kin = bm.kinematics(*drv)
         a, dw, lam = bm.accelerations(sol.t[j], s, kin, drv)
+        on_output(sol.t[j], s, kin, drv, lam)
         record(j, sol.t[j], s, kin, (a, dw), lam)
         ep, ev = bm.constraint_residuals(s, kin, drv)
         np.maximum(drift[0], ep, out=drift[0])
