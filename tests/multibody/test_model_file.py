@@ -487,3 +487,34 @@ def test_element_checks_carry_the_place(tmp_path):
     assert "`bodies.unsprung`: body 'unsprung' has a mass of 40 kg but neither `inertia` nor" in probs[0]
     probs = _problems(tmp_path, QC.replace("[joints.guide_road]", "[joints.sprung]"))
     assert "`joints.sprung`: the name 'sprung' is already used by bodies.sprung" in probs[0]
+
+
+def test_laws_motions_and_references_carry_the_place(tmp_path):
+    text = (EVERYTHING
+            .replace("exponent = 1.5 }", "exponent = 0.5 }")
+            .replace('damper = { type = "linear", coefficient = 0.5 }', 'damper = { type = "cubic", c = 0.5 }')
+            .replace('coefficients = [0.0, 2.0] }', 'coefficients = [0.0, 2.0], speed = 1 }')
+            .replace('scale = { type = "harmonic", amplitude = 2.0,', 'scale = { type = "signal", values = [1.0, 2.0], '
+                     'dt = -0.1 }\nunused = { amplitude = 2.0,')
+            .replace('joint = "sleeve"', 'joint = "sleve"')
+            .replace('stiffness = ["k", "k", "2 * k"]', 'stiffness = ["k", "k"]'))
+    text = text.replace("unused = { amplitude = 2.0, frequency = 1.5, phase = 0.2, offset = 0.1 }\n", "")
+    probs = _problems(tmp_path, text)
+    expected = [
+        "`elements.strut.spring[1]`: `exponent` of a BumpStop must be >= 1, got 0.5",
+        "`elements.twist.damper`: unknown law type 'cubic': one of ['bump_stop', 'linear', 'polynomial', 'tabulated']",
+        "`joints.crank.motion.speed`: unknown key",
+        "`elements.wobble.scale`: `dt` must be > 0 s, got -0.1",
+        "`elements.twist.joint`: joint 'sleve' is not in the model; its joints: ['ball', 'hinge',",
+        "`elements.mount.stiffness`: must have 3 entries, got 2",
+    ]
+    for e in expected:
+        assert any(e in p for p in probs), (e, probs)
+    assert len(probs) == len(expected), probs
+    # a driver before its joint, and a driver of a refused joint (reported once, at the joint)
+    moved = EVERYTHING.replace('joint = "hinge"', 'joint = "sleeve"')
+    probs = _problems(tmp_path, moved)
+    assert "`joints.crank.joint`: joint 'sleeve' is not a joint listed before this driver; the joints before it: " \
+           "['ball', 'hinge', 'slide', 'lift_drive']" in probs[0]
+    probs = _problems(tmp_path, EVERYTHING.replace('axis = "pivot.y"', 'axis = [0.0, 0.0, 0.0]'))
+    assert len(probs) == 1 and "`joints.hinge`: `axis` of joint 'hinge' must be" in probs[0], probs

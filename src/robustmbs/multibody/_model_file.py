@@ -127,10 +127,6 @@ def _parse(text: str) -> ast.Expression:
     return tree
 
 
-def _names(tree: ast.AST) -> list[str]:
-    return [n.id for n in ast.walk(tree) if isinstance(n, ast.Name)]
-
-
 def _number(v: Any) -> float | str:
     """A number (kept as float) or an expression (kept as its text, checked for grammar)."""
     if isinstance(v, bool) or not isinstance(v, int | float | str):
@@ -545,7 +541,8 @@ class _Values:
                     f"{sorted(self.raw)}")
                 continue
             try:
-                self.raw[k] = _param(list(v) if isinstance(v, tuple | np.ndarray) else v)
+                v = v.tolist() if isinstance(v, np.ndarray | np.generic) else v
+                self.raw[k] = _param(list(v) if isinstance(v, tuple) else v)
             except ValueError as err:
                 self.problems.append(f"{source}: `overrides`: {k!r} = {v!r}: {err}")
         self.params: dict[str, float | np.ndarray] = {}
@@ -869,6 +866,9 @@ def _build(spec: ModelFileSpec, source: str, overrides: dict[str, Any]) -> Model
         try:
             if isinstance(j, JointDriverSpec):
                 target = joints.get(j.joint)
+                if target is None and j.joint in list(spec.joints)[: list(spec.joints).index(n)]:
+                    val.silent += 1  # listed before but refused: its own problem is reported
+                    continue
                 if target is None:
                     earlier = list(joints)
                     val.add(w + ".joint", f"joint {j.joint!r} is not a joint listed before this driver; the joints "
@@ -907,7 +907,7 @@ def _build(spec: ModelFileSpec, source: str, overrides: dict[str, Any]) -> Model
         w = f"elements.{n}"
         n0 = val.count()
         try:
-            el = _element(n, e, w, val, body, point, joints, spec.inputs, n0)
+            el = _element(n, e, w, val, body, point, joints, spec, n0)
         except InputError as err:
             val.problems.extend(f"{source}: `{w}`: {p}" for p in err.problems)
             continue
@@ -932,29 +932,35 @@ def _build(spec: ModelFileSpec, source: str, overrides: dict[str, Any]) -> Model
                      inputs=tuple(spec.inputs), source=source)
 
 
-def _element(n: str, e: Any, w: str, val: _Values, body, point, joints: dict, inputs: tuple[str, ...], n0: int):
+def _element(n: str, e: Any, w: str, val: _Values, body, point, joints: dict, spec: ModelFileSpec, n0: int):
     """The force element ``n`` of spec ``e`` (None where a problem was recorded after the
     first ``n0``: a NaN of a reported problem would only add a confusing second message)."""
     def failed() -> bool:
         return val.count() > n0
 
     if isinstance(e, TorsionalSpec | JointFrictionSpec):
-        target = joints.get(e.joint)
-        if target is None:
-            val.add(w + ".joint", f"joint {e.joint!r} is not in the model; its joints: {list(joints)}")
-            return None
         if isinstance(e, TorsionalSpec):
             kw: dict[str, Any] = dict(spring=val.law(e.spring, w + ".spring") or None,
                                       damper=val.law(e.damper, w + ".damper") or None,
                                       rest_angle=val.num(e.rest_angle, w + ".rest_angle"))
-            return None if failed() else TorsionalSpringDamper(target, name=n, **kw)
-        kw = {} if e.radius is None else {"radius": val.num(e.radius, w + ".radius")}
-        mu, v_reg = val.num(e.mu, w + ".mu"), val.num(e.v_reg, w + ".v_reg")
-        return None if failed() else JointFriction(target, mu, v_reg=v_reg, name=n, **kw)
+        else:
+            kw = dict(mu=val.num(e.mu, w + ".mu"), v_reg=val.num(e.v_reg, w + ".v_reg"))
+            if e.radius is not None:
+                kw["radius"] = val.num(e.radius, w + ".radius")
+        target = joints.get(e.joint)
+        if target is None and e.joint in spec.joints:
+            val.silent += 1  # a joint that was refused: its own problem is reported
+            return None
+        if target is None:
+            val.add(w + ".joint", f"joint {e.joint!r} is not in the model; its joints: {list(spec.joints)}")
+            return None
+        if failed():
+            return None
+        return (TorsionalSpringDamper if isinstance(e, TorsionalSpec) else JointFriction)(target, name=n, **kw)
     if isinstance(e, AppliedLoadSpec):
         b = body(e.body, w + ".body")
         args = dict(force=val.vec(e.force, w + ".force"), torque=val.vec(e.torque, w + ".torque"),
-                    scale=val.motion(e.scale, w + ".scale", inputs), follower=e.follower)
+                    scale=val.motion(e.scale, w + ".scale", spec.inputs), follower=e.follower)
         p = point(e.point, w + ".point")
         return None if b is None or failed() else AppliedLoad(b, p, name=n, **args)
     bi, bj = body(e.body_i, w + ".body_i"), body(e.body_j, w + ".body_j")
