@@ -39,7 +39,14 @@ from robustmbs import multibody as mb
 from robustmbs.errors import InputError
 from robustmbs.solvers import OutputPowerFamily, weighted_output_power
 from robustmbs.stochastic import BlockResult, SampleBlock
-from robustmbs.study._case import Case, apply_design, case_of, sample_parameters
+from robustmbs.study._case import (
+    Case,
+    apply_design,
+    case_of,
+    parameter_space,
+    parameters_from_germs,
+    sample_parameters,
+)
 from robustmbs.study._case_config import CaseConfig
 
 __all__ = ["CaseBank", "CaseLinearisation", "CaseProblem", "frequency_rule", "linear_arrays", "mixing"]
@@ -283,26 +290,41 @@ class CaseLinearisation:
     base_dir: str | None
     level: float
     d_ref: tuple[float, ...]
+    #: where the germs come from (a robustmbs.stochastic sampler); None: the samples' own
+    #: Monte Carlo streams (sample_parameters)
+    sampler: Any = None
 
     def __call__(self, block: SampleBlock) -> BlockResult:
         case = case_of(self.config, self.base_dir)
         idx = block.indices[:1] if self.level == 0.0 else block.indices
-        params, mult = sample_parameters(case, idx, self.level)
+        params, mult = _parameters(case, idx, self.level, None if self.sampler is None else self.sampler.uniforms(
+            self.config.seed, idx, parameter_space(case).n_germs))
         arrays = linear_arrays(case, params, mult, self.d_ref, slopes=case.affine)
         if self.level == 0.0:
             arrays = {k: np.repeat(v, len(block), axis=0) for k, v in arrays.items()}
         return BlockResult(arrays)
 
 
+def _parameters(case: Case, idx: np.ndarray, level: float, germs: np.ndarray | None
+                ) -> tuple[mb.Parameters, np.ndarray]:
+    """The samples' parameters: from their own streams, or from given germ rows (a sampler's)."""
+    if germs is None:
+        return sample_parameters(case, idx, level)
+    return parameters_from_germs(case, germs, level)
+
+
 @dataclass(frozen=True, eq=False)
 class CaseBank:
     """The linearised samples of one level: arrays (batch axis first), which are valid, the
-    reference design, and (for the general route) the samples' indices."""
+    reference design, (for the general route) the samples' indices, and their germ rows when a
+    sampler other than the samples' own streams drew them (the general route re-linearises
+    from these)."""
 
     arrays: Mapping[str, np.ndarray]
     ok: np.ndarray
     d_ref: tuple[float, ...]
     indices: np.ndarray | None = None
+    germs: np.ndarray | None = None
 
     @property
     def n_samples(self) -> int:
@@ -315,7 +337,8 @@ class CaseBank:
 
     def head(self, n: int) -> CaseBank:
         return CaseBank({k: v[:n] for k, v in self.arrays.items()}, self.ok[:n], self.d_ref,
-                        None if self.indices is None else self.indices[:n])
+                        None if self.indices is None else self.indices[:n],
+                        None if self.germs is None else self.germs[:n])
 
 
 #: (design, sample) pairs per call of the plain path (bounds the copies of their matrices).
@@ -478,7 +501,7 @@ class CaseProblem:
         bank = self.bank(level)
         if level not in self._general:
             idx = np.arange(bank.n_samples) if bank.indices is None else bank.indices
-            params, mult = sample_parameters(self.case, idx, level)
+            params, mult = _parameters(self.case, idx, level, bank.germs)
             good = np.flatnonzero(bank.ok)
             self._general[level] = (params, mult, good)
         params, mult, good = self._general[level]
@@ -594,7 +617,7 @@ class CaseProblem:
         pw = np.array([(2 * np.pi * np.maximum(f, 1e-300)) ** (-2.0 * o.power) for o in self.case.outputs])
         if not self.case.affine:  # the general route re-linearises the same samples at each design
             idx = np.arange(bank.n_samples) if bank.indices is None else bank.indices
-            params, mult = sample_parameters(self.case, idx, level)
+            params, mult = _parameters(self.case, idx, level, bank.germs)
         for j, d in enumerate(ds):
             if self.case.affine:
                 _, arrays = bank.valid

@@ -114,6 +114,14 @@ class BudgetConfig(_Section):
     #: rows N of the Sobol pick-freeze design at d_opt (N (2 + n_groups) linearisations; 0: no
     #: sensitivity stage)
     sensitivity_samples: Annotated[int, Field(ge=0)] = 64
+    #: where the statistics table's frequency-path samples come from: "mc" (independent
+    #: samples), or ``replicates`` independent Latin hypercubes ("lhs") / scrambles of Sobol'
+    #: ("sobol") of ``table_samples / replicates`` points each, whose intervals come from the
+    #: spread of the replicates (robustmbs.stochastic.replicate_mean)
+    sampler: Literal["mc", "lhs", "sobol"] = "mc"
+    #: independent replicates of an "lhs" or "sobol" design (>= 3: the variances' jackknife
+    #: interval needs the estimate on two replicates less one); not set for "mc"
+    replicates: Annotated[int, Field(ge=1)] | None = None
 
     @field_validator("robustness_levels")
     @classmethod
@@ -123,6 +131,32 @@ class BudgetConfig(_Section):
         if len(set(v)) != len(v):
             raise ValueError(f"must be distinct, got {list(v)}")
         return v
+
+    @model_validator(mode="after")
+    def _sampler(self) -> BudgetConfig:
+        r, n = self.replicates, self.table_samples
+        if self.sampler == "mc":
+            if r is not None:
+                raise ValueError(f"`budget.replicates` = {r} applies to sampler 'lhs' or 'sobol' only (Monte "
+                                 "Carlo samples are independent: their intervals need no replicates); remove it "
+                                 "or set `budget.sampler`")
+            return self
+        if r is None or r < 3:
+            raise ValueError(f"`budget.replicates` must be an integer >= 3 with `budget.sampler` = "
+                             f"{self.sampler!r} (the intervals come from the replicates' spread), got {r!r}")
+        if n % r:
+            raise ValueError(f"`budget.table_samples` = {n} must be a multiple of `budget.replicates` = {r} "
+                             f"(each replicate is a design of table_samples / replicates points); nearest: "
+                             f"{n - n % r} or {n - n % r + r}")
+        m = n // r
+        if self.sampler == "sobol" and m & (m - 1):
+            lo = 1 << (m.bit_length() - 1)
+            raise ValueError(f"`budget.table_samples` / `budget.replicates` = {n} / {r} = {m} points per Sobol' "
+                             f"replicate must be a power of two (its balance holds for such sizes only): "
+                             f"table_samples = {lo * r} or {2 * lo * r}")
+        if m < 2:
+            raise ValueError(f"`budget.table_samples` / `budget.replicates` = {m} must be >= 2 points per replicate")
+        return self
 
 
 #: The paper-scale budget (``robustmbs study --full``): a 21 x 21 map with 500 samples per
@@ -153,6 +187,12 @@ class ExecutionConfig(_Section):
     executor: Literal["serial", "process", "dask"] = "process"
     workers: Annotated[int, Field(ge=1)] | None = None
     scheduler: str | None = None
+    #: seconds a Dask cluster may have no live worker, with blocks pending, before the run stops
+    #: with a message (the finished blocks kept: start workers and resume); None: the
+    #: executor's default (robustmbs.stochastic.DaskExecutor, 120 s). Used by executor = 'dask'
+    #: only (the others have no workers to lose), so that a command line's --executor may
+    #: change the executor of a file that sets it.
+    no_worker_timeout: PositiveFloat | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> ExecutionConfig:

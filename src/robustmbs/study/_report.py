@@ -384,6 +384,7 @@ def _section_settings(s: Mapping[str, Any]) -> str:
         ("verification solver", _value(itime.get("solver", "n/a"))),
         ("samples per design (Monte Carlo / verification)",
          f"{_value(init.get('n_samples'))} / {_value(itime.get('n_samples'))}"),
+        ("Table 1's sampler (frequency path)", _sampler(init)),
     ]
     if "level" in s:
         rows.append(("uncertainty level", _value(s.get("level"))))
@@ -395,6 +396,17 @@ def _section_settings(s: Mapping[str, Any]) -> str:
                    "so that G1 at d_init matches the paper's Table 1; everything else is a prediction.</p>")
         out.append(_kv(s.get("V_calibration")))
     return "".join(out)
+
+
+def _sampler(col: Mapping[str, Any]) -> str:
+    """How a frequency column's samples were drawn and where its intervals come from."""
+    kind = col.get("sampler", "mc")
+    if kind == "mc":
+        return "Monte Carlo (independent samples; intervals from the samples)"
+    name = {"sobol": "scrambled Sobol'", "lhs": "Latin hypercube"}.get(str(kind), str(kind))
+    r, m = col.get("replicates"), col.get("n_per_replicate")
+    return (f"{name}, {_value(r)} independent replicates of {_value(m)} points (intervals: Student t over the "
+            "replicates' estimates, never the independent-sample formula)")
 
 
 def _section_budget(s: Mapping[str, Any]) -> str:
@@ -436,7 +448,8 @@ def _section_table1(s: Mapping[str, Any]) -> str:
     else:
         head = ("quantity", "initial: computed", "95 % CI", "optimal: computed", "95 % CI")
     comps = " + ".join(f"var {c['name']}" for c in performance_components(s))
-    note = ("<p class='note'>Computed: frequency-domain Monte Carlo (the study's solver for Table 1)."
+    note = ("<p class='note'>Computed: frequency-domain Monte Carlo (the study's solver for Table 1); samples: "
+            + _e(_sampler(init)) + "."
             + (f" The paper's D is not published: it is derived from its Table 1 as {_e(comps)} + ‖mean g − g*‖², "
                "Eq. (6). The paper's values carry two significant digits." if paper is not None else "")
             + "</p>")

@@ -40,7 +40,17 @@ from robustmbs import design as rd
 from robustmbs._files import OutputError, OutputFolder
 from robustmbs.comfort import periodogram, weighting
 from robustmbs.errors import InputError
-from robustmbs.stochastic import MonteCarloSampler, check_memory, estimate_memory, make_executor, run_monte_carlo
+from robustmbs.stochastic import (
+    MonteCarloSampler,
+    ReplicatedSampler,
+    check_memory,
+    estimate_memory,
+    make_executor,
+    make_sampler,
+    replicate_mean,
+    replicate_variance,
+    run_monte_carlo,
+)
 from robustmbs.stochastic._store import BlockStore
 from robustmbs.study._case import Case, as_case, build_case, parameter_space
 from robustmbs.study._case_config import CaseConfig
@@ -240,6 +250,7 @@ class CaseSession:
         self.n_samples = n_samples
         self.recomputed: list[str] = []
         self._banks: dict[float, CaseBank] = {}
+        self._sampler_banks: dict[tuple[float, str], CaseBank] = {}
 
     def block_size(self, n: int) -> int:
         return max(1, min(self.case.config.budget.block_size, math.ceil(n / self.workers)))
@@ -262,6 +273,7 @@ class CaseSession:
                 store=None if self.samples_dir is None else self.samples_dir / f"linear_level{lv:g}",
                 resume=True, progress=self.progress,
                 metadata={**self.common_meta, "stage": "linearisation", "level": lv, "d_ref": list(d_ref)},
+                dims=_bank_dims(case), units=_bank_units(case),
             )
             self.recomputed += list(res.recomputed)
             if not np.any(res.status == 0):
@@ -272,6 +284,33 @@ class CaseSession:
                       for k in field_names(case)}
             self._banks[lv] = CaseBank(arrays, res.status == 0, d_ref, np.arange(n))
         return self._banks[lv]
+
+    def sampler_bank(self, level: float, sampler: ReplicatedSampler) -> CaseBank:
+        """The samples ``0 .. sampler.n_total - 1`` of ``sampler`` at ``level``, linearised as
+        :meth:`bank` does, in their own store (``samples_dir/linear_level<level>_<sampler>``)."""
+        lv, case = float(level), self.case
+        key = (lv, json.dumps(sampler.hyperparameters(), sort_keys=True))
+        if key not in self._sampler_banks:
+            n = sampler.n_total
+            d_ref = tuple(float(x) for x in case.d_init)
+            base = None if case.base_dir is None else str(case.base_dir)
+            res = run_monte_carlo(
+                CaseLinearisation(case.config, base, lv, d_ref, sampler), n_samples=n, seed=case.config.seed,
+                block_size=self.block_size(n), executor=self.executor,
+                store=None if self.samples_dir is None else self.samples_dir / f"linear_level{lv:g}_{sampler.kind}",
+                resume=True, progress=self.progress,
+                metadata={**self.common_meta, "stage": "linearisation", "level": lv, "d_ref": list(d_ref),
+                          "sampler": sampler.hyperparameters()},
+                dims=_bank_dims(case), units=_bank_units(case),
+            )
+            self.recomputed += list(res.recomputed)
+            if not np.any(res.status == 0):
+                raise InputError(_all_failed(f"the linearisation of the {sampler.kind} design at level {lv:g}", res))
+            arrays = {k: np.require(res.outputs[k].values, dtype=float, requirements=("C", "W"))
+                      for k in field_names(case)}
+            germs = sampler.uniforms(case.config.seed, np.arange(n), parameter_space(case).n_germs)
+            self._sampler_banks[key] = CaseBank(arrays, res.status == 0, d_ref, np.arange(n), germs)
+        return self._sampler_banks[key]
 
     def close(self) -> None:
         self.executor.close()
@@ -382,7 +421,73 @@ def _stats(c: rd.CostEstimate, solver: str, scale: np.ndarray) -> dict[str, Any]
         "var_G_ci": (np.stack([c.var_G.ci_low, c.var_G.ci_high], -1) / scale[:, None] ** 2).tolist(),
         "D": float(c.value), "D_ci": [float(c.ci_low), float(c.ci_high)],
         "variance_part": float(c.variance_part), "bias2": float(c.bias2), "solver": solver,
+        "sampler": "mc",
     }
+
+
+def _replicate_stats(G: np.ndarray, target: np.ndarray, rep: np.ndarray, scale: np.ndarray,
+                     sampler: ReplicatedSampler) -> dict[str, Any]:
+    """One frequency column of the statistics table from a replicated design: G (N, n_g)
+    scaled, NaN where a sample failed; every interval from the replicates' spread (Student t,
+    R - 1 degrees of freedom), never from the independent-sample formula."""
+    m = replicate_mean(G, rep)
+    v = replicate_variance(G, rep)
+    D = replicate_mean(np.sum((G - target) ** 2, axis=1), rep)
+    bias2 = float(np.sum((np.asarray(m.value) - target) ** 2))
+    return {
+        "n_samples": int(G.shape[0]), "n_failed": int(G.shape[0] - D.n),
+        "mean_G": (np.asarray(m.value) / scale).tolist(),
+        "mean_G_ci": (np.stack([m.ci_low, m.ci_high], -1) / scale[:, None]).tolist(),
+        "var_G": (np.asarray(v.value) / scale**2).tolist(),
+        "var_G_ci": (np.stack([v.ci_low, v.ci_high], -1) / scale[:, None] ** 2).tolist(),
+        "D": float(D.value), "D_ci": [float(D.ci_low), float(D.ci_high)],
+        "variance_part": float(D.value) - bias2, "bias2": bias2, "solver": "frequency",
+        "sampler": sampler.kind, "replicates": sampler.replicates, "n_per_replicate": sampler.n_per_replicate,
+        "interval": f"Student t ({sampler.replicates - 1} degrees of freedom) over the {sampler.replicates} "
+        "independent replicates: the means and D the mean of the replicates' estimates, the variances unbiased "
+        "from the replicates' moments with a delete-one-replicate jackknife error",
+    }
+
+
+def _replicate_convergence(G: np.ndarray, target: np.ndarray, rep: np.ndarray) -> dict[str, np.ndarray]:
+    """D and its interval against N for a replicated design: the first k replicates, k >= 2."""
+    Y = np.sum((G - target) ** 2, axis=1)
+    labels = np.unique(rep)
+    est = [(int(np.sum(rep <= labels[k])), replicate_mean(Y[rep <= labels[k]], rep[rep <= labels[k]]))
+           for k in range(1, labels.size)]
+    return {"n": np.array([n for n, _ in est]), "D": np.array([e.value for _, e in est]),
+            "lo": np.array([e.ci_low for _, e in est]), "hi": np.array([e.ci_high for _, e in est])}
+
+
+def _g_units(case: Case) -> str:
+    """The units of G: the components' own where they share one, else per component."""
+    units = [o.units for o in case.outputs]
+    return units[0] if len(set(units)) == 1 else "per component: " + ", ".join(
+        f"{o.name} {o.units}" for o in case.outputs)
+
+
+def _bank_dims(case: Case) -> dict[str, tuple[str, ...]]:
+    """The linearisation bank's dimensions after ``sample`` (robustmbs.study._case_frequency.
+    linear_arrays): tangent coordinates, the input matrices' order (B0, B1, B2), the inputs, the
+    performance components."""
+    square, rows = ("coordinate", "coordinate_col"), ("g", "coordinate")
+    dims = {"M": square, "K": square, "C": square, "B": ("order", "coordinate", "input"), "Dz": rows, "Dv": rows,
+            "D": ("order", "g", "input")}
+    for k in range(case.n_d if case.affine else 0):
+        dims[f"C_{k}"], dims[f"Dv_{k}"] = square, rows
+    return dims
+
+
+def _bank_units(case: Case) -> dict[str, str]:
+    """Units of the bank's arrays: SI in the tangent coordinates (lengths in m, angles in rad)."""
+    u = {"M": "kg, kg m^2 (SI, tangent coordinates)", "K": "N/m, N m/rad (SI, tangent coordinates)",
+         "C": "N s/m, N m s/rad (SI, tangent coordinates)", "B": "SI (generalised force per unit input)",
+         "Dz": "output units per tangent coordinate", "Dv": "output units per tangent velocity",
+         "D": "output units per unit input"}
+    for k, v in enumerate(case.variables if case.affine else ()):
+        u[f"C_{k}"] = f"change of C per unit of {v.name} [{v.units or '1'}]"
+        u[f"Dv_{k}"] = f"change of Dv per unit of {v.name} [{v.units or '1'}]"
+    return u
 
 
 def run_study(config: CaseConfig | Case, *, out: str | Path = "robustmbs-results", resume: bool = False,
@@ -472,10 +577,27 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
         p_tab = problem(b.table_samples)
         with _Stage("table", timings, prog):
             G_tab, ok_tab = p_tab.performance_batch(np.stack([d_init, d_opt]), level)
-            c_init = rd.robust_cost(G_tab[0], target, ok=ok_tab[0])
-            c_opt = rd.robust_cost(G_tab[1], target, ok=ok_tab[1])
-            conv_init = _convergence(G_tab[0], target)
-            conv_opt = _convergence(G_tab[1], target)
+            if b.sampler == "mc":
+                col_init = _stats(rd.robust_cost(G_tab[0], target, ok=ok_tab[0]), "frequency", scale)
+                col_opt = _stats(rd.robust_cost(G_tab[1], target, ok=ok_tab[1]), "frequency", scale)
+                conv_init = _convergence(G_tab[0], target)
+                conv_opt = _convergence(G_tab[1], target)
+                G_out, sampler = G_tab, None
+            else:
+                # the table's own samples, drawn by the replicated design (the map, the optimiser,
+                # the time path and its multi-fidelity columns keep the Monte Carlo samples above)
+                sampler = make_sampler(b.sampler, b.table_samples, b.replicates)
+                qbank = session.sampler_bank(level, sampler)
+                p_q = CaseProblem(case, speed=speed, bank=lambda lv, qb=qbank: qb, n_samples=b.table_samples,
+                                  threads=workers, scaled=True)
+                G_q, ok_q = p_q.performance_batch(np.stack([d_init, d_opt]), level)
+                G_q = np.where(ok_q[..., None], G_q, np.nan)
+                rep_of = sampler.replicate_of(np.arange(b.table_samples))
+                col_init = _replicate_stats(G_q[0], target, rep_of, scale, sampler)
+                col_opt = _replicate_stats(G_q[1], target, rep_of, scale, sampler)
+                conv_init = _replicate_convergence(G_q[0], target, rep_of)
+                conv_opt = _replicate_convergence(G_q[1], target, rep_of)
+                G_out = G_q
         with _Stage("time_domain", timings, prog):
             base = None if case.base_dir is None else str(case.base_dir)
             td = CaseTimeDomain(cfg, base, (tuple(d_init), tuple(d_opt)), speed, level)
@@ -486,6 +608,8 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
                 metadata={**session.common_meta, "stage": "time_domain", "level": level,
                           "designs": [d_init.tolist(), d_opt.tolist()], "speed": speed, "record": rec.__dict__,
                           "method": time_method(cfg)},
+                dims={"G": ("design", "g"), "psd": ("design", "g", "frequency")},
+                units={"G": _g_units(case), "psd": "(component units)^2/Hz"},
             )
             session.recomputed += list(tres.recomputed)
             if not np.any(tres.status == 0):
@@ -534,6 +658,10 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
         for j, key in enumerate(("init_mf", "opt_mf")):
             c = rd.multifidelity_cost(G_hi[:, j], G_tab[j, : b.time_samples], G_tab[j, b.time_samples :], target)
             mf[key] = _mf_stats(c, scale)
+            if b.sampler != "mc":
+                mf[key]["low_fidelity_samples"] = (
+                    f"the Monte Carlo samples 0..{b.table_samples - 1} (the time path's are the first "
+                    f"{b.time_samples}), not the table's {b.sampler} design, which is not paired with the time path")
     G_freq_same = G_tab[:, : b.time_samples] if b.time_samples <= b.table_samples else None
     agreement = None
     if G_freq_same is not None:
@@ -559,8 +687,8 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
         "target": [o.target for o in case.outputs],
         "weights": [o.weight for o in case.outputs],
         "level": level,
-        "init": _stats(c_init, "frequency", scale),
-        "opt": _stats(c_opt, "frequency", scale),
+        "init": col_init,
+        "opt": col_opt,
         "init_time": _stats(ct_init, "nonlinear", scale),
         "opt_time": _stats(ct_opt, "nonlinear", scale),
         "init_mf": mf.get("init_mf"), "opt_mf": mf.get("opt_mf"),
@@ -598,8 +726,8 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
         else None,
     }))
     summary = typed.to_json()
-    ds = _dataset(case, summary, excitation, acc_f, psd_time, psd_freq_mean, cmap, G_tab / scale,
-                  G_time / scale, ok_time, conv_init, conv_opt, rob)
+    ds = _dataset(case, summary, excitation, acc_f, psd_time, psd_freq_mean, cmap, G_out / scale,
+                  G_time / scale, ok_time, conv_init, conv_opt, rob, sampler=sampler)
     _write(folder, summary, ds)
     if report:
         _extras(folder)
@@ -678,7 +806,7 @@ def _excitation_realisation(case: Case, speed: float | None) -> dict[str, np.nda
 
 
 def _dataset(case, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G_time, ok_time,
-             conv_init, conv_opt, rob) -> xr.Dataset:
+             conv_init, conv_opt, rob, *, sampler: ReplicatedSampler | None = None) -> xr.Dataset:
     n_g = case.n_g
     G_time = np.where(ok_time[:, None, None], G_time, np.nan)
     tmean = np.nanmean(psd_time, axis=0) if psd_time.shape[0] else np.full((2, n_g, acc_f.size), np.nan)
@@ -743,7 +871,7 @@ def _dataset(case, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G
     data["rob_d_opt"][2].setdefault("units", ", ".join(v.units or "1" for v in case.variables))
     data["road_psd_target"][2].setdefault("units", "m^2/Hz")
     data["road_psd_estimate"][2].setdefault("units", "m^2/Hz")
-    data.update(_sample_inputs(case, G_tab.shape[1]))
+    data.update(_sample_inputs(case, G_tab.shape[1], sampler))
     ds = xr.Dataset({k: xr.Variable(dd, np.asarray(v), attrs) for k, (dd, v, attrs) in data.items()})
     ds = ds.assign_coords(g=list(case.performance_names), point=list(case.performance_names),
                           design=list(case.design_names), g_units=("g", units), sample=np.arange(G_tab.shape[1]),
@@ -766,17 +894,23 @@ _INPUT_UNITS = {"mass": "kg", "com": "m", "inertia": "kg m^2", "stiffness": "N/m
                 "axis": "1", "point": "m", "mu": "1"}
 
 
-def _sample_inputs(case: Case, n: int) -> dict[str, tuple]:
+def _sample_inputs(case: Case, n: int, sampler: ReplicatedSampler | None = None) -> dict[str, tuple]:
     """Each sample's inputs X^f (and X^d multipliers) beside its outputs: the values of every
     random input of the frequency-path samples 0..n-1, their germs and seeds (sample ``i``
-    draws from ``SeedSequence(seed, spawn_key=(i, stream))``)."""
+    draws from ``SeedSequence(seed, spawn_key=(i, stream))``), or the germs of ``sampler``'s
+    design and each sample's replicate."""
     space = parameter_space(case)
     if not space.n_germs or n == 0:
         return {}
     idx = np.arange(n)
-    germs = MonteCarloSampler().uniforms(case.config.seed, idx, space.n_germs)
+    germs = (MonteCarloSampler() if sampler is None else sampler).uniforms(case.config.seed, idx, space.n_germs)
     x = space.transform(germs)
-    out: dict[str, tuple] = {
+    out: dict[str, tuple] = {}
+    if sampler is not None:
+        out["x_replicate"] = (("sample",), sampler.replicate_of(idx), {
+            "units": "1", "long_name": f"the sample's replicate of the {sampler.kind} design (independent "
+            f"randomisations of {sampler.n_per_replicate} points each)"})
+    out |= {
         "x_germs": (("sample", "germ"), germs, {"units": "1", "long_name": "uniform germs of each sample's inputs, "
                                                  "laid out as the parameter space's germ slices"}),
         "x_seed": ((), np.int64(case.config.seed), {"long_name": "the study's seed (sample i: SeedSequence(seed, "
@@ -861,6 +995,15 @@ def _columns(summary: dict) -> tuple[str, ...]:
     return base + (("init_mf", "opt_mf") if "init_mf" in summary else ())
 
 
+def _sampler_text(col: dict) -> str:
+    """How a frequency column's samples were drawn, for table1.md ('' for plain Monte Carlo)."""
+    if col.get("sampler", "mc") == "mc":
+        return " (independent Monte Carlo samples)"
+    kind = {"sobol": "scrambled Sobol'", "lhs": "Latin hypercube"}.get(col["sampler"], col["sampler"])
+    return (f" ({kind}: {col['replicates']} independent replicates of {col['n_per_replicate']} points; its "
+            f"intervals Student t over the replicates, {col['replicates'] - 1} degrees of freedom)")
+
+
 def _write(folder: OutputFolder, summary: dict, ds: xr.Dataset) -> None:
     """summary.json, study.nc and the tables, each written atomically (a failure leaves the
     previous file) and recorded in the folder's manifest."""
@@ -876,7 +1019,7 @@ def _write(folder: OutputFolder, summary: dict, ds: xr.Dataset) -> None:
     names = ", ".join(f"{n} = {v:.4g}" for n, v in zip(s["design_names"], s["d_opt"], strict=True))
     md = [
         f"# Statistics of G at the initial and the optimal design: {s['name']}", "",
-        f"d_opt: {names}. Frequency path: {s['init']['n_samples']} samples; time path: "
+        f"d_opt: {names}. Frequency path: {s['init']['n_samples']} samples{_sampler_text(s['init'])}; time path: "
         f"{s['init_time']['n_samples']} samples; 95 % confidence intervals in brackets."
         + (" Multi-fidelity: the time path's samples with the frequency path as a control variate, on "
            f"them and on {s['init_mf']['n_extra']} further frequency-path samples (exactly unbiased for the "

@@ -42,9 +42,14 @@ class StudySummary:
     init, opt, init_time, opt_time : dict
         The statistics at d_init and d_opt by the frequency and the time path: ``n_samples``,
         ``n_failed``, ``mean_G``, ``var_G`` with their intervals (the components' units), ``D``
-        with its interval, ``variance_part``, ``bias2``, ``solver``.
+        with its interval, ``variance_part``, ``bias2``, ``solver``, ``sampler`` ("mc"; the
+        frequency columns "lhs" or "sobol" with ``budget.sampler``, then also ``replicates``,
+        ``n_per_replicate`` and ``interval``: every interval from the replicates' spread,
+        Student t with ``replicates - 1`` degrees of freedom, ``variance_part = D - bias2``).
     init_mf, opt_mf : dict or None
-        The time path with the frequency path as a control variate (None with too few samples).
+        The time path with the frequency path as a control variate (None with too few samples),
+        always on the Monte Carlo samples (``low_fidelity_samples`` says so where the table's
+        sampler is another).
     sensitivity : dict or None
         Sobol indices at d_opt (None when ``budget.sensitivity_samples`` is 0).
     time_vs_frequency : dict or None
