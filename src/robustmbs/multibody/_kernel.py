@@ -90,6 +90,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 from robustmbs.errors import ModelError
 from robustmbs.multibody._laws import pack_laws
@@ -110,6 +112,23 @@ _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 #: ``fastmath`` only for fused multiply-adds and the sign of zero: neither changes a NaN or
 #: infinity test (the divergence check relies on them), and round-off stays ~1e-16.
 _JIT_LOOP = {**_JIT, "_nrt": False, "fastmath": {"contract", "nsz"}}
+
+@intrinsic
+def _rt(typingctx, x):  # pragma: no cover - compiled
+    """``x`` as a run-time value of its plain type (a literal ``6`` as int64, ``False`` as bool).
+
+    numba compiles a function called with a constant argument (``_lu(A, piv, 6)``) once more
+    for that value (``Literal[int](6)``), beside the specialisation for a variable, and every
+    caller then links and optimises both copies of it and of everything it calls: measured
+    (benchmarks/bench_compile.py), ``_accelerations`` was compiled three times (``reuse``
+    False, True and a variable). Wrapping the constants in this makes one specialisation per
+    function; LLVM still sees the constant after inlining.
+    """
+    def codegen(context, builder, sig, args):
+        return context.cast(builder, args[0], sig.args[0], sig.return_type)
+
+    return types.unliteral(x)(x), codegen
+
 
 #: Steps per kernel call: bounds the driver-value arrays (3 x (2 chunk + 1) x S x n_drivers
 #: floats, 25 MB for 64 samples and 4 drivers) and each thread's table of the massless bodies'
@@ -557,7 +576,7 @@ def _kinematics(nb, KN, f, df, ddf, kr, kR, kv, kW, ka, kal, wk):
                         for m in range(6):
                             Ck[q, m] = C0[o + q, m]
                     r2[0, 0], r2[0, 1], r2[0, 2] = r0, r1, r2_
-                    _quat_to_matrix(p0, p1, p2, p3, R2, 0)
+                    _quat_to_matrix(p0, p1, p2, p3, R2, _rt(0))
                     converged = True
                     break
                 if not ok0[k]:
@@ -571,7 +590,7 @@ def _kinematics(nb, KN, f, df, ddf, kr, kR, kv, kW, ka, kal, wk):
                 nrm = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3)
                 p0, p1, p2, p3 = p0 / nrm, p1 / nrm, p2 / nrm, p3 / nrm
                 continue
-            _quat_to_matrix(p0, p1, p2, p3, R2, 0)
+            _quat_to_matrix(p0, p1, p2, p3, R2, _rt(0))
             r2[0, 0], r2[0, 1], r2[0, 2] = r0, r1, r2_
             err = 0.0
             for q in range(6):
@@ -587,9 +606,9 @@ def _kinematics(nb, KN, f, df, ddf, kr, kR, kv, kW, ka, kal, wk):
             if err < 1e-12:
                 converged = True
                 break
-            if not _lu(Ck, piv, 6):
+            if not _lu(Ck, piv, _rt(6)):
                 return False
-            _lu_solve(Ck, piv, 6, res)
+            _lu_solve(Ck, piv, _rt(6), res)
             r0 += res[0]
             r1 += res[1]
             r2_ += res[2]
@@ -600,11 +619,11 @@ def _kinematics(nb, KN, f, df, ddf, kr, kR, kv, kW, ka, kal, wk):
         if not converged:
             return False
         # Ck holds the Jacobian at the solution (same position as the final residual check)
-        if not _lu(Ck, piv, 6):
+        if not _lu(Ck, piv, _rt(6)):
             return False
         for q in range(6):
             res[q] = df[drv[o + q]] if drv[o + q] >= 0 else 0.0
-        _lu_solve(Ck, piv, 6, res)
+        _lu_solve(Ck, piv, _rt(6), res)
         for m in range(3):
             v2[0, m] = res[m]
             W2[0, m] = res[3 + m]
@@ -613,7 +632,7 @@ def _kinematics(nb, KN, f, df, ddf, kr, kR, kv, kW, ka, kal, wk):
             _, quad = _row(typ[o + q], ka_, kb_, ksi, ksj, o + q, r2, R2, v2, W2, side,
                            1 - side, cc)
             res[q] = -quad + (ddf[drv[o + q]] if drv[o + q] >= 0 else 0.0)
-        _lu_solve(Ck, piv, 6, res)
+        _lu_solve(Ck, piv, _rt(6), res)
         for m in range(3):
             kr[k, m] = r2[0, m]
             kv[k, m] = v2[0, m]
@@ -650,7 +669,7 @@ def _kin_wk_fill(nb, KN, wk):
     typ, bi, _bj, _drv, ka_, kb_, ksi, ksj, ref_r, ref_p = KN
     L6, p6, _res, cc, r2, R2, v2, W2, phi0, C0, L0, piv0, ok0 = wk
     for k in range(ref_r.shape[0]):
-        _quat_to_matrix(ref_p[k, 0], ref_p[k, 1], ref_p[k, 2], ref_p[k, 3], R2, 0)
+        _quat_to_matrix(ref_p[k, 0], ref_p[k, 1], ref_p[k, 2], ref_p[k, 3], R2, _rt(0))
         for m in range(3):
             r2[0, m] = ref_r[k, m]
         for q in range(6):
@@ -661,7 +680,7 @@ def _kin_wk_fill(nb, KN, wk):
             for m in range(6):
                 C0[kq, m] = cc[side, m]
                 L6[q, m] = cc[side, m]
-        ok0[k] = _lu(L6, p6, 6)
+        ok0[k] = _lu(L6, p6, _rt(6))
         for q in range(6):
             piv0[6 * k + q] = p6[q]
             for m in range(6):
