@@ -310,7 +310,8 @@ class DaskExecutor(_ContextManager):
         if address is None:
             import dask
 
-            # Any free port for the HTTP server: the default 8787 warns when taken (another cluster).
+            # Any free port for the HTTP server: the default 8787 warns when taken (another
+            # cluster). The client is not the process's default (see _connect).
             with dask.config.set({"distributed.scheduler.allowed-failures": self.retries}):
                 self._cluster = LocalCluster(
                     n_workers=self.n_workers,
@@ -318,7 +319,7 @@ class DaskExecutor(_ContextManager):
                     processes=True,
                     dashboard_address=":0",
                 )
-            self._client: Any = Client(self._cluster)
+            self._client: Any = Client(self._cluster, set_as_default=False)
         else:
             self._client = _connect(Client, address, connect_timeout)
         self.max_in_flight = None if max_in_flight is None else check_count("max_in_flight", max_in_flight)
@@ -369,7 +370,7 @@ class DaskExecutor(_ContextManager):
                 fut = self._next_done(pending)
                 item = pending.pop(fut)
                 try:
-                    result = fut.result()
+                    result = self._fetch(fut)
                 except KilledWorker as exc:
                     raise SimulationError(
                         f"an item was lost with its Dask worker {self.retries + 1} times "
@@ -387,32 +388,32 @@ class DaskExecutor(_ContextManager):
         """A finished future of ``pending``; SimulationError after ``no_worker_timeout`` s
         without a live worker (a cluster whose workers all died would otherwise wait for
         ever). Waits in slices of at most 1 s, asking the scheduler for workers in between."""
-        import time
-
         from distributed import wait
 
-        since: float | None = None
-        poll = min(1.0, self.no_worker_timeout / 4)
+        clock = _NoWorkerClock(self)
         while True:
             for fut in pending:
                 if fut.done():
                     return fut
             try:
-                wait(list(pending), timeout=poll, return_when="FIRST_COMPLETED")
+                # distributed's wait finds its client as the current one (ours is not the default)
+                with self._client.as_current():
+                    wait(list(pending), timeout=clock.poll, return_when="FIRST_COMPLETED")
                 continue
             except TimeoutError:
-                pass
-            if self._live_threads() > 0:
-                since = None
-                continue
-            now = time.monotonic()
-            since = now if since is None else since
-            if now - since >= self.no_worker_timeout:
-                where = self.address if self.address is not None else "the local cluster"
-                raise SimulationError(
-                    f"no live Dask worker at {where} for {self.no_worker_timeout:g} s with "
-                    "items pending: start workers (or a new cluster) and resume the run; the "
-                    "items handed back so far are kept")
+                clock.tick()
+
+    def _fetch(self, fut: Any) -> Any:
+        """The result of a finished future, waited for like :meth:`_next_done`: its data may
+        live on a worker that died after finishing it, and the scheduler then computes it
+        again, which needs a live worker (without a bound, a run whose every worker was killed
+        in that moment would wait for ever)."""
+        clock = _NoWorkerClock(self)
+        while True:
+            try:
+                return fut.result(timeout=clock.poll)
+            except TimeoutError:
+                clock.tick()
 
     def _live_threads(self) -> int:
         try:
@@ -434,6 +435,30 @@ class DaskExecutor(_ContextManager):
         return f"DaskExecutor({where})"
 
 
+class _NoWorkerClock:
+    """Counts the time a :class:`DaskExecutor`'s cluster has had no live worker, between waits
+    of ``poll`` s; :meth:`tick` raises SimulationError past ``no_worker_timeout``."""
+
+    def __init__(self, ex: DaskExecutor) -> None:
+        self.ex, self.since = ex, None
+        self.poll = min(1.0, ex.no_worker_timeout / 4)
+
+    def tick(self) -> None:
+        import time
+
+        if self.ex._live_threads() > 0:
+            self.since = None
+            return
+        now = time.monotonic()
+        self.since = now if self.since is None else self.since
+        if now - self.since >= self.ex.no_worker_timeout:
+            where = self.ex.address if self.ex.address is not None else "the local cluster"
+            raise SimulationError(
+                f"no live Dask worker at {where} for {self.ex.no_worker_timeout:g} s with items "
+                "pending: start workers (or a new cluster) and resume the run; the items handed "
+                "back so far are kept")
+
+
 def _connect(client_cls: Any, address: str, timeout: float) -> Any:
     """A Client of the scheduler at ``address``, or one InputError that says why not."""
     from distributed.comm import parse_address
@@ -451,7 +476,10 @@ def _connect(client_cls: Any, address: str, timeout: float) -> Any:
             f"'<scheme>://<host>:<port>' with a scheme of {sorted(backends)}): check the address "
             "(e.g. 'tcp://10.0.0.5:8786') and that a Dask scheduler runs there")
     try:
-        return client_cls(address, timeout=timeout)
+        # not the process's default client: the driver's own writes (xarray picks a distributed
+        # lock, a round trip to the scheduler, for every write while a default client exists)
+        # stay local, and a user's client of their own is left as it was
+        return client_cls(address, timeout=timeout, set_as_default=False)
     except Exception as exc:  # malformed, closed, refused, timed out: one clear error
         text = f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300]
         raise InputError(
@@ -463,6 +491,8 @@ def make_executor(
     kind: Literal["serial", "process", "dask"] = "process",
     workers: int | None = None,
     scheduler: str | None = None,
+    *,
+    no_worker_timeout: float | None = None,
 ) -> Executor:
     """Build an executor by name (for the command line and study files).
 
@@ -475,6 +505,9 @@ def make_executor(
         Must be None for "serial".
     scheduler : str, optional
         A dask scheduler's address to join (only with "dask").
+    no_worker_timeout : float, optional
+        Seconds without a live Dask worker before the run stops (:class:`DaskExecutor`);
+        None: its default. Ignored by the other kinds, which have no workers to lose.
 
     Examples
     --------
@@ -494,4 +527,5 @@ def make_executor(
         return SerialExecutor()
     if kind == "process":
         return ProcessExecutor(workers)
-    return DaskExecutor(scheduler, 2 if workers is None else workers)
+    extra = {} if no_worker_timeout is None else {"no_worker_timeout": no_worker_timeout}
+    return DaskExecutor(scheduler, 2 if workers is None else workers, **extra)

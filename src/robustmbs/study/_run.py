@@ -239,7 +239,8 @@ class CaseSession:
         cfg = case.config
         self.case, self.samples_dir, self.progress = case, samples_dir, progress
         self.executor = make_executor(cfg.execution.executor, workers=cfg.execution.workers,
-                                      scheduler=cfg.execution.scheduler)
+                                      scheduler=cfg.execution.scheduler,
+                                      no_worker_timeout=cfg.execution.no_worker_timeout)
         self.workers = _n_workers(self.executor)
         # everything a sample's result depends on: the whole case but the budget and execution
         data = cfg.model_dump()
@@ -1012,7 +1013,13 @@ def _write(folder: OutputFolder, summary: dict, ds: xr.Dataset) -> None:
     # HDF5 writes into memory, the file is written by us: a full disk mid-write is then an
     # ordinary OSError (HDF5's own clean-up after a failed file write could crash the process)
     buf = io.BytesIO()
-    ds.to_netcdf(buf, engine="h5netcdf")
+    import dask
+
+    # the local scheduler's lock: with a Dask client as the process's default (a user's own),
+    # xarray takes a distributed lock named after the target, which a BytesIO cannot name
+    # (RuntimeError "Semaphore or Lock ... not known")
+    with dask.config.set(scheduler="synchronous"):
+        ds.to_netcdf(buf, engine="h5netcdf")
     folder.write_bytes("study.nc", buf.getvalue())
     s = summary
     head = _HEAD + (_HEAD_MF if "init_mf" in s else [])
