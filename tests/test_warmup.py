@@ -62,3 +62,16 @@ def test_cache_check_reads_numba_index():
     # after the in-process jobs above (or any earlier run) the kernels have a cache index
     assert isinstance(_warmup.kernels_cached("frequency path"), bool)
     assert _warmup.kernels_cached("no such job") is False  # anything unexpected: not cached
+
+
+def test_frequency_job_uses_the_numpy_differences_and_restores_them():
+    # the frequency path's job leaves the compiled differences (_fd_batch) to the time path's
+    # job, which compiles them anyway: inside, static equilibria take the numpy route
+    from robustmbs import multibody as mb
+    from robustmbs.models import quarter_car
+
+    qc = quarter_car()
+    bm = qc.model.assemble().bind(inputs={qc.input: 0.0})
+    with _warmup._numpy_differences():
+        assert mb.static_equilibrium(bm).kernel.startswith("numpy")
+    assert mb.static_equilibrium(bm).kernel == "numba"

@@ -5,10 +5,14 @@ its kernels one after the other as each stage reached them: the time-domain RK4 
 compiled linearisation and the two output-power kernels, 85 s of a 133 s first run on a
 quiet 2-core machine (issue 14). The kernels are ``cache=True``, so a compilation done in any
 process serves every later one. :func:`warm_up` therefore runs a tiny copy of the study's
-own calls in two spawned processes at once, one per solver path (the time path and the
-frequency path compile disjoint kernels of about the same cost), and returns when both are
+own calls in two spawned processes at once, one per solver path, and returns when both are
 done; the study that follows loads every kernel from the cache, in the parent and in its
-worker processes alike.
+worker processes alike. The two jobs compile disjoint kernels: the time path's job the
+equations of motion's (the finite differences of its static equilibrium, then the RK4
+kernel), the frequency path's job the output-power kernels, its linearisations by the numpy
+differences. Measured by benchmarks/bench_compile.py (reference study, fresh cache, CPU time
+of each job's process, 2026-12-20, two loaded cores): the time path's job 92 s, the frequency
+path's 62 s; before, when both compiled the finite differences, 95 s and 100 s.
 
 The jobs call the same public functions as the command line (:func:`robustmbs.study.propagate`
 and :func:`robustmbs.study.optimize_design`) on the user's own study file with a tiny
@@ -24,7 +28,8 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,11 +47,16 @@ _TINY_BUDGET: dict[str, Any] = {
 }
 
 #: Kernel (module, dispatcher name) that each job compiles: its index in the cache says
-#: whether the job is needed.
+#: whether the job is needed. The two jobs compile disjoint sets: the time path's job the
+#: equations of motion's kernels (``_fd_batch`` for its static equilibrium, then the RK4
+#: kernel), the frequency path's job the output-power kernels alone, its linearisations by
+#: the numpy differences (:func:`_numpy_differences`). Measured (benchmarks/bench_compile.py,
+#: fresh cache, CPU time of each job's process): both jobs compiled ``_fd_batch`` before, 36 s
+#: of CPU time spent twice at once on two cores.
 _JOBS: dict[str, tuple[tuple[str, str], ...]] = {
-    "time path": (("robustmbs.multibody._kernel", "_batch_chunk"),),
-    "frequency path": (("robustmbs.multibody._kernel", "_fd_batch"),
-                       ("robustmbs.solvers._power_kernels", "plain_power"),
+    "time path": (("robustmbs.multibody._kernel", "_fd_batch"),
+                  ("robustmbs.multibody._kernel", "_batch_chunk")),
+    "frequency path": (("robustmbs.solvers._power_kernels", "plain_power"),
                        ("robustmbs.solvers._power_kernels", "family_build")),
 }
 
@@ -107,8 +117,35 @@ def kernels_cached(job: str) -> bool:
     return True
 
 
+@contextmanager
+def _numpy_differences() -> Iterator[None]:
+    """Inside: this process's static equilibria and linearisations use the numpy differences.
+
+    For the frequency path's job: the compiled differences (``_kernel._fd_batch``) are the
+    time path job's to compile (its static equilibrium needs them first), and compiling them
+    in both jobs at once cost their compile time twice on two cores. The numpy differences
+    are the compiled ones' oracle (equal to round-off), and the output-power kernels this job
+    compiles take the linear model's arrays whichever differences made them (the same dtypes
+    and layouts: benchmarks/bench_compile.py lists every kernel's specialisations).
+    """
+    from robustmbs.multibody import _analysis
+
+    choose = getattr(_analysis, "_choose", None)
+    if not callable(choose):  # moved: the job fails (as data) rather than compile twice
+        raise RuntimeError("robustmbs.multibody._analysis._choose is gone: cannot keep the "
+                           "frequency path's warm-up off the compiled differences")
+    _analysis._choose = lambda bm, kernel: (False, "numpy (compile-ahead job)")
+    try:
+        yield
+    finally:
+        _analysis._choose = choose
+
+
 def _job(name: str, data: Mapping[str, Any], speed: float | None, base_dir: str | None = None) -> float:
-    """Run one warm-up job in this (spawned) process; returns its wall time [s]."""
+    """Run one warm-up job in this (spawned) process; returns its wall time [s].
+
+    ``"frequency path"`` runs with the numpy differences (:func:`_numpy_differences`).
+    """
     import robustmbs._threads  # noqa: F401  (one BLAS thread, as in the command line)
     from robustmbs.study import build_case, optimize_design, propagate, validate_config
 
@@ -117,8 +154,9 @@ def _job(name: str, data: Mapping[str, Any], speed: float | None, base_dir: str 
     if name == "time path":
         propagate(cfg, n_samples=2, solver="nonlinear", speed=speed)
     else:
-        propagate(cfg, n_samples=2, solver="frequency", speed=speed)
-        optimize_design(cfg, speed=speed)
+        with _numpy_differences():
+            propagate(cfg, n_samples=2, solver="frequency", speed=speed)
+            optimize_design(cfg, speed=speed)
     return time.perf_counter() - t0
 
 
