@@ -82,13 +82,19 @@ def _call(typingctx, fn, args):  # pragma: no cover - compiled
     return sig, codegen
 
 
-@numba.njit(**_JIT)
+#: The two one-line argument helpers below are inlined by numba (before typing): called with
+#: constants (``_char(78)``, ``_i32(0)``) they were otherwise compiled once per value
+#: (``Literal[int](78)``), eight specialisations of one-liners (benchmarks/bench_compile.py).
+_JIT_INLINE = {**_JIT, "inline": "always"}
+
+
+@numba.njit(**_JIT_INLINE)
 def _i32(v):  # pragma: no cover - compiled
     """A LAPACK integer (or LOGICAL) argument."""
     return np.array([v], np.int32)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_JIT_INLINE)
 def _char(code):  # pragma: no cover - compiled
     """A LAPACK CHARACTER*1 argument, by its ASCII code."""
     return np.array([code], np.uint8)
