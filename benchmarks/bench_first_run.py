@@ -26,29 +26,33 @@ from pathlib import Path
 
 from _common import machine_note
 
-QUICK = """
-seed = 3
-[road]
-speed = 6.0
-transient = 1.0
-fade_in = 0.5
-[budget]
+#: The ``--quick`` study: the reference study's case file with this [budget] (the same model,
+#: uncertainty and solvers, hence the same kernels to compile, and little to run).
+QUICK_BUDGET = """[budget]
 map_grid = 3
 map_samples = 8
 table_samples = 8
 time_samples = 2
-time_duration = 6.0
-time_dt = 0.001953125
-time_transient = 1.0
+time_duration = 10.0
 robustness_levels = [0.0, 1.0]
 robustness_grid = 2
 robustness_samples = 4
 maxfev = 10
 robustness_maxfev = 5
-[execution]
-executor = "process"
-workers = 2
+
 """
+
+
+def quick_case(path: Path) -> None:
+    """Write the reference study with :data:`QUICK_BUDGET` in place of its [budget] to ``path``."""
+    import importlib.resources
+
+    text = importlib.resources.files("robustmbs.study").joinpath("reference_study.toml").read_text(encoding="utf-8")
+    head, sep, rest = text.partition("\n[budget]\n")
+    if not sep:
+        raise SystemExit("the reference study has no [budget] table to replace")
+    tail = rest[rest.index("\n["):]  # the next table
+    path.write_text(head + "\n" + QUICK_BUDGET + tail.lstrip("\n"), encoding="utf-8")
 
 
 def run(tmp: Path, label: str, cache: Path, study: Path | None, extra: list[str],
@@ -97,7 +101,7 @@ def main() -> None:
         study = None
         if args.quick:
             study = tmp / "quick.toml"
-            study.write_text(QUICK, encoding="utf-8")
+            quick_case(study)
         cache = tmp / "numba-cache"
         run(tmp, "first run (empty cache)", cache, study, [], src)
         run(tmp, "second run (cache warm)", cache, study, [], src)
