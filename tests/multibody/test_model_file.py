@@ -518,3 +518,23 @@ def test_laws_motions_and_references_carry_the_place(tmp_path):
            "['ball', 'hinge', 'slide', 'lift_drive']" in probs[0]
     probs = _problems(tmp_path, EVERYTHING.replace('axis = "pivot.y"', 'axis = [0.0, 0.0, 0.0]'))
     assert len(probs) == 1 and "`joints.hinge`: `axis` of joint 'hinge' must be" in probs[0], probs
+
+
+# -- the inverse: dump_model ------------------------------------------------------------------
+def test_dump_model_round_trips_bit_for_bit(tmp_path):
+    for model in (reference_vehicle(d3=1234.5).model, quarter_car(tyre_damping=12.3).model,
+                  _load_text(tmp_path, EVERYTHING).model):
+        text = mb.dump_model(model)
+        again = _load_text(tmp_path, text, name="dumped.toml").model
+        assert_same_model(again, model)
+        assert mb.dump_model(again) == text
+
+
+def test_dump_model_refuses_callables():
+    m = quarter_car().model
+    m.add_force(mb.Actuator(m.body("sprung"), (0, 0, 0.5), force=lambda t, x, v: 0 * x))
+    with pytest.raises(InputError, match="element 'actuator_sprung': a Actuator holds Python callables"):
+        mb.dump_model(m)
+    py = _everything_in_python()
+    with pytest.raises(InputError, match=r"joint 'crank': its motion .* is a Python function"):
+        mb.dump_model(py)

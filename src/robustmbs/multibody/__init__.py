@@ -41,6 +41,7 @@ from robustmbs.multibody._elements import (
 from robustmbs.multibody._friction import JointFriction
 from robustmbs.multibody._laws import BumpStop, Law, Linear, Polynomial, Tabulated
 from robustmbs.multibody._model import Model
+from robustmbs.multibody._model_dump import dump_model
 from robustmbs.multibody._model_file import ModelFile, load_model, model_from_data
 from robustmbs.multibody._outputs import (
     Marker,
@@ -101,6 +102,7 @@ __all__ = [
     "cardan_angles",
     "damping_derivatives",
     "driving_effort",
+    "dump_model",
     "joint_coordinate",
     "linearize",
     "load_model",

@@ -746,14 +746,20 @@ def _polynomial_motion(c: np.ndarray) -> FunctionMotion:
     c = np.asarray(c, float)
     p = np.polynomial.Polynomial(c if c.size else [0.0])
     dp, ddp = p.deriv(1), p.deriv(2)
-    return FunctionMotion(lambda t: p(t), lambda t: dp(t), lambda t: ddp(t))
+    m = FunctionMotion(lambda t: p(t), lambda t: dp(t), lambda t: ddp(t))
+    # its data, for dump_model (a FunctionMotion's functions cannot be written back)
+    object.__setattr__(m, "_model_file", {"type": "polynomial", "coefficients": c})
+    return m
 
 
 def _harmonic_motion(a: float, f: float, phase: float, offset: float) -> FunctionMotion:
     w = 2.0 * math.pi * f
-    return FunctionMotion(lambda t: offset + a * np.sin(w * t + phase),
-                          lambda t: a * w * np.cos(w * t + phase),
-                          lambda t: -a * w * w * np.sin(w * t + phase))
+    m = FunctionMotion(lambda t: offset + a * np.sin(w * t + phase),
+                       lambda t: a * w * np.cos(w * t + phase),
+                       lambda t: -a * w * w * np.sin(w * t + phase))
+    object.__setattr__(m, "_model_file", {"type": "harmonic", "amplitude": a, "frequency": f, "phase": phase,
+                                          "offset": offset})
+    return m
 
 
 _LAW_ADAPTER = TypeAdapter(_LawTable)
