@@ -55,7 +55,8 @@ def test_sdist_and_wheel_carry_the_license_and_the_package_data(dist):
     with zipfile.ZipFile(wheel) as z:
         names = set(z.namelist())
         meta = z.read(f"robustmbs-{VERSION}.dist-info/METADATA").decode()
-    assert {"robustmbs/study/reference_study.toml", "robustmbs/py.typed", "robustmbs/cli.py"} <= names
+    assert {"robustmbs/study/reference_study.toml", "robustmbs/py.typed", "robustmbs/cli.py",
+            "robustmbs/models/reference_vehicle.toml", "robustmbs/models/quarter_car.toml"} <= names
     assert f"robustmbs-{VERSION}.dist-info/licenses/LICENSE" in names
     assert "License-Expression: BSD-3-Clause" in meta and f"Version: {VERSION}" in meta
     assert "Provides-Extra: docs" in meta and "Provides-Extra: test" in meta
