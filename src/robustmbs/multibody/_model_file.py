@@ -585,7 +585,7 @@ class _Values:
         if name not in self.raw:
             raise _Bad(f"{name!r} is not a parameter; the parameters: {sorted(self.raw)}")
         v = self.parameter(name)
-        if v is None or (np.ndim(v) == 0 and not np.isfinite(v)):
+        if v is None or not np.all(np.isfinite(v)):
             raise _Bad("")  # its own problem is reported at the parameter
         return v
 
