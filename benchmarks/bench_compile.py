@@ -10,15 +10,34 @@ function the time spent compiling it, exclusive of the functions it compiled on 
 of specialisations (signatures) each entry point ended with (one is the aim: a second one is
 another full compilation).
 
+The compile time of a function includes LLVM's optimisation and machine code of everything
+it calls (numba links its callees' IR into each compiled function's module and optimises the
+whole again), so every level of functions between an entry point and the equations of
+motion costs their compile time once more; the LLVM column is the time spent holding
+numba's LLVM lock (parsing, linking, optimising, machine code), the rest is numba's typing
+and lowering.
+
 ``--env KEY=VALUE`` (repeatable) sets variables in the children, to compare variants in the
-same conditions: ``--env NUMBA_OPT=2``. ``--repeat N`` alternates the variants N times.
-``--run`` also times each job a second time in the same child, after compilation, with a
-larger budget (the run-time side of a compile-time trade-off; kernels only, no compile).
+same conditions: ``--env NUMBA_OPT=1``. ``--src DIR`` (repeatable) compiles another source
+tree (a copy of ``src`` with a change), in the same rounds. ``--repeat N`` alternates the
+variants N times. ``--run`` also times the job three times more in the same child, once
+compiled (its run time: mostly Python at this budget).
+
+Measured on the reference study (2026-12-20, two cores under a load of 6-11 from other
+work, so the CPU times, not the wall times, compare; the working tree of that day):
+
+===============================================  ==========  ===============
+variant                                          time path   frequency path
+===============================================  ==========  ===============
+both jobs compile ``_fd_batch`` (before)         95.1 s      99.5 s
+disjoint jobs, one specialisation per function   91.8 s      61.5 s
+the same, ``NUMBA_OPT=1``                        86.8 s
+===============================================  ==========  ===============
 
 Usage::
 
     python benchmarks/bench_compile.py                              # both jobs, default settings
-    python benchmarks/bench_compile.py --job "time path" --env NUMBA_OPT=2 --env NUMBA_OPT=3
+    python benchmarks/bench_compile.py --job "time path" --env NUMBA_OPT=1 --env NUMBA_OPT=3
 """
 
 from __future__ import annotations
@@ -45,8 +64,20 @@ from robustmbs.study import build_case, load_config
 case = build_case(load_config(study), None)
 data, speed = wu._tiny(case)
 t_import = time.perf_counter() - t_start
-with event.install_recorder("numba:compile") as rec:
+with event.install_recorder("numba:compile") as rec, event.install_recorder("numba:llvm_lock") as llvm:
     wall_job = wu._job(job, data, speed)
+# time inside LLVM (parsing, linking, optimising, machine code) against numba's own Python
+# work (typing, lowering): the outermost holds of the LLVM lock
+depth, t_llvm, t_open = 0, 0.0, 0.0
+for ts, ev in llvm.buffer:
+    if ev.is_start:
+        depth += 1
+        if depth == 1:
+            t_open = ts
+    else:
+        depth -= 1
+        if depth == 0:
+            t_llvm += ts - t_open
 ru = resource.getrusage(resource.RUSAGE_SELF)
 cpu = ru.ru_utime + ru.ru_stime
 # exclusive compile time per function: an END closes the innermost open START
@@ -69,7 +100,7 @@ for mod in ("robustmbs.multibody._kernel", "robustmbs.solvers._power_kernels"):
     for k, v in vars(m).items() if m else ():
         if hasattr(v, "signatures") and hasattr(v, "py_func") and v.signatures:
             sigs[f"{mod.rsplit('.', 1)[-1]}.{k}"] = [str(s) for s in v.signatures]
-out = {"wall_job": wall_job, "import": t_import, "cpu": cpu, "excl": excl, "incl": incl, "sigs": sigs}
+out = {"wall_job": wall_job, "import": t_import, "cpu": cpu, "llvm": t_llvm, "excl": excl, "incl": incl, "sigs": sigs}
 if run_too:
     c0, t0 = time.process_time(), time.perf_counter()
     for _ in range(3):
@@ -131,7 +162,7 @@ def rounds(args: argparse.Namespace, variants: list[dict[str, str]], srcs: list[
                 total = sum(r["excl"].values())
                 run = f"   run: cpu {r['run_cpu']:5.2f} s wall {r['run_wall']:5.2f} s" if "run_cpu" in r else ""
                 print(f"[{rnd}] {job:<15} {label:<24} job wall {r['wall_job']:6.1f} s  process cpu "
-                      f"{r['cpu']:6.1f} s  compile {total:6.1f} s{run}")
+                      f"{r['cpu']:6.1f} s  compile {total:6.1f} s (LLVM {r['llvm']:6.1f} s){run}")
                 for name, t in sorted(r["excl"].items(), key=lambda kv: -kv[1])[:args.top]:
                     print(f"      {name:<40} {t:6.1f} s excl  {r['incl'][name]:6.1f} s incl")
                 multi = {k: v for k, v in r["sigs"].items() if len(v) > 1}
