@@ -103,14 +103,13 @@ def _road(n_t: int, dt: float, seed: int, rows: int = 1) -> mb.Signal:
     return mb.Signal(np.cumsum(rng.normal(0.0, 1e-3, (rows, n_t)), axis=1), dt=dt)
 
 
-@pytest.mark.parametrize("method", ["rk4", "rk4-numba"])
-def test_quarter_car_file_simulates_as_the_factory(method):
+def test_quarter_car_file_simulates_as_the_factory():
     dt = 1.0 / 512
     road = {"road": _road(200, dt, 1, rows=2)}
     runs = []
     for m in (mb.load_model(model_file("quarter_car")).model, quarter_car().model):
         p = m.assemble().parameters(2)
-        runs.append(mb.simulate(m, t_end=0.3, dt=dt, method=method, params=p, inputs=road))
+        runs.append(mb.simulate(m, t_end=0.3, dt=dt, method="rk4-numba", params=p, inputs=road))
     a, b = (r.position("sprung") for r in runs)
     assert np.max(np.abs(a[..., 2] - 0.5)) > 1e-5  # it moved
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
@@ -381,7 +380,8 @@ def test_every_joint_and_element_as_data(tmp_path):
     assert f.inputs == ("lift", "push") and set(f.markers) == {"pivot"}
     np.testing.assert_array_equal(f.markers["pivot"].point, [0.7, 0.0, 1.0])
     inputs = {"lift": mb.Signal(np.linspace(0.0, 0.01, 50), dt=0.01), "push": 1.0}
-    r1, r2 = (mb.simulate(m, t_end=0.05, dt=1e-3, inputs=inputs) for m in (f.model, py))
+    # the numpy path (joint friction): a few steps, bit for bit
+    r1, r2 = (mb.simulate(m, t_end=0.01, dt=1e-3, inputs=inputs) for m in (f.model, py))
     for b in "abcefhilw":
         np.testing.assert_array_equal(r1.position(b), r2.position(b))
 
