@@ -21,13 +21,13 @@ import dataclasses
 import numpy as np
 import pytest
 import xarray as xr
+from tests.study.test_cases import quarter_case
 
 from robustmbs.errors import InputError
 from robustmbs.stochastic import ReplicatedSampler, replicate_mean, replicate_variance
 from robustmbs.study import CaseProblem, build_case, run_study, validate_config
 from robustmbs.study._case import parameter_space, parameters_from_germs
 from robustmbs.study._case_frequency import CaseBank, linear_arrays
-from tests.study.test_cases import quarter_case
 
 
 def _case(sampler="mc", replicates=None, n=32):
@@ -86,6 +86,10 @@ def test_a_sobol_table_from_its_replicates_and_the_time_path_unchanged(tmp_path)
     md = (tmp_path / "sobol" / "table1.md").read_text("utf-8")
     assert "scrambled Sobol': 4 independent replicates of 8 points" in md
     assert "independent Monte Carlo samples" in (tmp_path / "mc" / "table1.md").read_text("utf-8")
+    from robustmbs.study._report import write_report
+
+    html = write_report(tmp_path / "sobol").read_text("utf-8")
+    assert "scrambled Sobol&#x27;, 4 independent replicates of 8 points (intervals: Student t" in html
     # resumed: the design's store is reused and gives the same numbers
     again = run_study(_case("sobol", 4), out=tmp_path / "sobol", report=False, resume=True)
     assert again.summary["init"] == s["init"]
