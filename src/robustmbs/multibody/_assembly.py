@@ -57,6 +57,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+import scipy.sparse
+import scipy.sparse.csgraph
 
 from robustmbs.errors import InputError, ModelError, ProblemCollector
 from robustmbs.multibody._elements import (
@@ -97,6 +99,13 @@ from robustmbs.multibody._rotations import (
 from robustmbs.multibody._signals import as_motion
 
 __all__ = ["Assembly", "BoundModel", "Parameters", "State"]
+
+#: Models with this many independent constraint rows or more get their rows in a banded
+#: order (:meth:`Assembly._banded_order`); measured (benchmarks/bench_engine.py, part 3),
+#: the envelope Cholesky after the reordering is 3.5x faster than the dense one at a
+#: 10-link chain's 50 rows and 100x at 250 rows, and the factorisation is then most of a
+#: step. Below, the order (and every result bit for bit) is unchanged.
+BANDED_ROWS = 64
 
 
 def _perpendiculars(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -597,8 +606,47 @@ class Assembly:
                 pc.add("more independent constraint equations than coordinates")
         else:
             self.dyn_rows = self.dyn_rows_all
+        self.dyn_rows = self._banded_order(self.dyn_rows)
         self.n_dof = 6 * nd - len(self.dyn_rows)
         self.indeterminate = sorted({self.joint_names[self.row_joint[r]] for r in self.redundant_rows})
+
+    def _banded_order(self, rows: np.ndarray) -> np.ndarray:
+        """``rows`` in a banded order (reverse Cuthill-McKee on rows sharing a body) when
+        there are at least :data:`BANDED_ROWS` of them and it narrows the envelope of
+        ``C M^-1 C^T``; else as they are.
+
+        The compiled kernel's Cholesky skips the zeros left of each row's first entry
+        (``_kernel._cholesky``), so a narrow envelope makes it O(n b^2): a chain's rows in
+        the joints' order are not banded (the ``dot1`` rows of every joint come before the
+        ``dot2`` ones). Smaller models keep their order, and so their results bit for bit.
+        The order is that of the multipliers (``SimulationResult.multipliers``); every
+        reader finds a row through ``rows``.
+        """
+        n = len(rows)
+        if n < BANDED_ROWS:
+            return rows
+        nd = self.n_dynamic
+        ends = np.concatenate([self.row_bi[rows], self.row_bj[rows]])
+        at = np.concatenate([np.arange(n), np.arange(n)])
+        on = ends < nd
+        inc = scipy.sparse.csr_matrix((np.ones(int(on.sum())), (at[on], ends[on])),
+                                      shape=(n, max(nd, 1)))
+        share = (inc @ inc.T).tocsr()
+        perm = scipy.sparse.csgraph.reverse_cuthill_mckee(share, symmetric_mode=True)
+
+        coo = share.tocoo()
+
+        def envelope(order):
+            # sum over the rows, at their new places, of the distance to their first entry
+            pos = np.empty(n, dtype=np.int64)
+            pos[order] = np.arange(n)
+            first = np.arange(n)
+            np.minimum.at(first, pos[coo.row], pos[coo.col])
+            return int(np.sum(np.arange(n) - first))
+
+        if envelope(perm) < envelope(np.arange(n)):
+            return rows[np.asarray(perm, dtype=np.int64)]
+        return rows
 
     def _is_driver_row(self, row: int) -> bool:
         return bool(self.row_driver[row] >= 0)
@@ -611,6 +659,10 @@ class Assembly:
         conflicts. Each dropped row is written as a combination of the kept ones; a driven
         motion in that combination cannot follow its own law of time.
         """
+        if not any(self._is_driver_row(int(x)) for x in rows):
+            # nothing to report, and each least-squares fit below is O(n^3): a 200-body
+            # ladder's 150 dependent rows took minutes at assembly
+            return
         seen = set()
         for d in drop:
             c = np.linalg.lstsq(C[keep].T, C[d], rcond=None)[0]

@@ -26,7 +26,10 @@ Structure exploited (what makes it fast)
 * ``M`` is block diagonal: ``1/m`` and ``J'^-1`` per body are precomputed per sample.
 * Every constraint row touches at most two bodies, so ``C`` is stored as (n_rows, 2, 6)
   blocks and ``C M^-1 C^T`` is built from the pairs of rows sharing a body; it is
-  factorised by a dense Cholesky (n_rows = 20 for the reference vehicle).
+  factorised by a Cholesky that starts each row at its first non-zero entry
+  (:func:`_cholesky`; n_rows = 20 for the reference vehicle): with the rows of a model of
+  64 rows or more in a banded order (``Assembly._banded_order``) it costs O(n b^2) instead
+  of O(n^3), the same factor bit for bit as the dense loops.
 * The massless bodies' motion is computed once per group of samples that share their drive
   and those bodies' rows, bit for bit (:func:`_groups`): in a study the designs of one
   sample share its road. Measured on the reference vehicle (benchmarks/bench_vehicle_batch.py,
@@ -67,7 +70,9 @@ tables, bump stops) in nonlinear point-to-point and torsional elements, and appl
 scaled by a time function, are compiled (:func:`_law`, :func:`_forces`): the loads' time
 functions are extra columns of the drive table, after the driving constraints'. Angle rows
 (``JointDriver`` of a revolute joint) are row type 2 (:func:`_row`): ``atan2`` of two
-``dot1`` products, the error wrapped to [-pi, pi) in :func:`_cterms`. Measured
+``dot1`` products, the error wrapped to [-pi, pi) in :func:`_cterms`; a distance joint's
+row is type 3, a gear's 4 and a rack and pinion's 5 (their layout in :func:`_row_tables`).
+Measured
 (benchmarks/bench_engine.py, a 7-link chain with a constant torque and tabulated laws): 121
 us per step against 16 ms on the numpy path (134x), the same positions to 2e-17 m.
 
@@ -273,20 +278,29 @@ def _rotvec_of_matrix(R):
 # ---------------------------------------------------------------------------------------
 @numba.njit(**_JIT_LOOP)
 def _cholesky(A, n):
-    """Lower Cholesky factor in place (upper triangle ignored); False if not SPD."""
-    for j in range(n):
-        d = A[j, j]
-        for k in range(j):
-            d -= A[j, k] * A[j, k]
+    """Lower Cholesky factor in place (upper triangle ignored); False if not SPD.
+
+    Row by row, each row from its first non-zero entry: the factor is zero left of it too
+    (the envelope holds the fill), so the skipped terms are exact zeros and the factor is
+    bit for bit that of the plain dense loops (same terms, same order). With the rows of
+    a large model in a banded order (``Assembly.dyn_rows``, reverse Cuthill-McKee) this is
+    O(n b^2) for a band b instead of O(n^3 / 3): measured in benchmarks/bench_engine.py
+    (a 50-link chain's 250 rows, 9.2 ms -> 0.09 ms per factorisation)."""
+    for i in range(n):
+        f = 0
+        while f < i and A[i, f] == 0.0:
+            f += 1
+        for j in range(f, i):
+            x = A[i, j]
+            for k in range(f, j):
+                x -= A[i, k] * A[j, k]
+            A[i, j] = x / A[j, j]
+        d = A[i, i]
+        for k in range(f, i):
+            d -= A[i, k] * A[i, k]
         if not d > 0.0:
             return False
-        d = math.sqrt(d)
-        A[j, j] = d
-        for i in range(j + 1, n):
-            x = A[i, j]
-            for k in range(j):
-                x -= A[i, k] * A[j, k]
-            A[i, j] = x / d
+        A[i, i] = math.sqrt(d)
     return True
 
 
