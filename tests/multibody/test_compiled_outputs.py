@@ -30,7 +30,8 @@ def _mechanism(*, dampers: bool, sources: bool, smooth: bool = False) -> mb.Mode
     (table, progressive polynomial, two bump stops), linear, Cartesian and bushing
     springs, a torsional spring on the revolute joint; ``sources``: a prescribed slider
     (JointDriver), a massless shaker moved by a Driving constraint pulling a body through a
-    spring-damper, a constant torque and a time-scaled follower force. ``smooth``: laws
+    spring-damper, a constant torque, a time-scaled follower force and a Cartesian spring
+    in the hub's rotating axes (not conservative: BoundModel.dissipation). ``smooth``: laws
     whose pieces the motion does not leave (tables with knots beyond it, a cubic bump stop)
     and smooth inputs, so that the integrator's order is the only limit."""
     model = mb.Model(gravity=(0, 0, -9.81))
@@ -89,6 +90,11 @@ def _mechanism(*, dampers: bool, sources: bool, smooth: bool = False) -> mb.Mode
             hub, (0.1, 0.05, 0), force=(40.0, 0, 80.0), follower=True, name="push",
             scale=_sine(1.0, 5.0) if smooth else mb.Signal(np.sin(np.linspace(0, 6, 61)), dt=0.01)))
         model.add_joint(mb.JointDriver(guide, _sine(0.05, 3.0), name="slide"))
+        # a Cartesian spring in the axes of a rotating body: its frame's work is counted
+        model.add_force(mb.CartesianSpringDamper(hub, (-0.2, 0, 0), flap, (0.35, 0, 0),
+                                                 stiffness=(300.0, 500.0, 200.0),
+                                                 damping=(1.0, 0.0, 2.0), frame=hub,
+                                                 name="hub_axes"))
     return model
 
 
@@ -158,7 +164,7 @@ def test_energy_balance_is_fourth_order_with_dampers_and_inputs():
     model = _mechanism(dampers=True, sources=True, smooth=True)
     errs = [_balance(model, dt, 1.0, 0.05) for dt in (2e-3, 1e-3, 5e-4)]
     ratios = [errs[0] / errs[1], errs[1] / errs[2]]
-    # measured 1.2e-5, 7.4e-7, 4.5e-8 of the kinetic energy: ratios 16.7 and 16.4
+    # measured 1.27e-5, 7.6e-7, 4.7e-8 of the kinetic energy: ratios 16.6 and 16.4
     assert all(12.0 < r < 22.0 for r in ratios), (errs, ratios)
     assert errs[2] < 1e-6
 

@@ -1571,7 +1571,13 @@ class BoundModel:
         are conservative, with no driven or applied inputs).
 
         Linear point-to-point and Cartesian dampers, bushing damping (``ed^T C ed``), the
-        damper laws of nonlinear and torsional elements (``F(rate) rate``).
+        damper laws of nonlinear and torsional elements (``F(rate) rate``); and the work of a
+        Cartesian spring's rotating frame, ``(K delta) . (w_f' x e)`` (``e = R_f^T (P_j -
+        P_i)``, ``w_f'`` the frame body's body-frame angular velocity), by which its forces'
+        power differs from ``-d(K delta^2 / 2)/dt``: the frame's rotation adds no torque
+        (:class:`~robustmbs.multibody.CartesianSpringDamper`), so such a spring is not
+        conservative; the term is zero in a fixed frame and of either sign otherwise.
+        (An anisotropic bushing is not conservative either; its like term is not counted.)
         """
         r, R, v, W = self._full(st, kin)
         out = np.zeros(self.n_samples)
@@ -1586,8 +1592,14 @@ class BoundModel:
         if len(self.ca_i):
             vi = v[:, self.ca_i] + cross(W[:, self.ca_i], _mv(R[:, self.ca_i], self.ca_si))
             vj = v[:, self.ca_j] + cross(W[:, self.ca_j], _mv(R[:, self.ca_j], self.ca_sj))
-            dd = _mtv(R[:, self.ca_f], vj - vi)
+            Rf = R[:, self.ca_f]
+            dd = _mtv(Rf, vj - vi)
             out += np.sum(self.ca_c * dd * dd, axis=(-1, -2))
+            Pi = r[:, self.ca_i] + _mv(R[:, self.ca_i], self.ca_si)
+            Pj = r[:, self.ca_j] + _mv(R[:, self.ca_j], self.ca_sj)
+            e = _mtv(Rf, Pj - Pi)
+            out += np.sum(self.ca_k * (e - self.ca_d0) * cross(_mtv(Rf, W[:, self.ca_f]), e),
+                          axis=(-1, -2))
         if len(self.bu_i):
             _, ed = self._bushing_deflection(r, R, v, W)
             out += np.sum(np.einsum("sni,snij,snj->sn", ed, self.bu_c, ed), -1)

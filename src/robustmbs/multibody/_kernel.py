@@ -912,7 +912,7 @@ def _powers(nd, nb, FE, wk, lam, v, w, f):
     ``BoundModel.dissipation`` and ``BoundModel.input_power``, their oracles."""
     rA, RA, vA, WA, F, T, Cb, Cbod = wk[0], wk[1], wk[2], wk[3], wk[4], wk[5], wk[6], wk[7]
     (sp_i, sp_j, sp_si, sp_sj, _sp_k, sp_c, _sp_l0,
-     ca_i, ca_j, ca_f, ca_si, ca_sj, _ca_k, ca_c, _ca_d0,
+     ca_i, ca_j, ca_f, ca_si, ca_sj, ca_k, ca_c, ca_d0,
      bu_i, bu_j, bu_si, bu_sj, _bu_K, bu_C, _bu_R0, _Rrel, _dR,
      ld_b, ld_s, ld_F, ld_T, ld_fol, ld_col,
      nl_i, nl_j, nl_si, nl_sj, _nl_l0, nl_L,
@@ -963,6 +963,11 @@ def _powers(nd, nb, FE, wk, lam, v, w, f):
         vj = _add(_g3(vA, j), _cross(_g3(WA, j), swj))
         dd = _mtvi(RA, fr, _sub(vj, vi))
         pd += ca_c[e, 0] * dd[0] * dd[0] + ca_c[e, 1] * dd[1] * dd[1] + ca_c[e, 2] * dd[2] * dd[2]
+        # the rotating frame's work on the spring (BoundModel.dissipation's notes)
+        ev = _mtvi(RA, fr, _sub(_add(_g3(rA, j), swj), _add(_g3(rA, i), swi)))
+        wx = _cross(_mtvi(RA, fr, _g3(WA, fr)), ev)
+        for k in range(3):
+            pd += ca_k[e, k] * (ev[k] - ca_d0[e, k]) * wx[k]
     for e in range(bu_i.shape[0]):
         i, j = bu_i[e], bu_j[e]
         swi = _mvi(RA, i, _g3(bu_si, e))
