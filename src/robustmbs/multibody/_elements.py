@@ -732,12 +732,12 @@ class Gear(Joint):
     Position level, from the bodies' orientations (no drift): each angle is
     ``atan2(n2 . b, n1 . b)`` of a vector ``b`` of the gear (perpendicular to its axis,
     ``n1`` at the reference configuration) in the ground's ``n1, n2`` (the
-    :class:`JointDriver`'s angle with the ground as body i). Each ``atan2`` is only known
-    modulo ``2 pi``, but ``teeth_a theta_a +- teeth_b theta_b`` is then known modulo
-    ``2 pi teeth`` multiples, that is modulo ``2 pi``: the row
-    ``phi = wrap(teeth_a theta_a +- teeth_b theta_b) / teeth_b`` (wrapped to [-pi, pi))
-    holds for any number of turns with no stored turn count, exactly as meshing teeth
-    determine the pair's relative position modulo one tooth. A velocity-level relation of the
+    :class:`JointDriver`'s angle with the ground as body i). Each ``atan2`` is known modulo
+    ``2 pi`` only, but a full turn of either gear changes ``teeth_a theta_a +- teeth_b
+    theta_b`` by a multiple of ``2 pi``: modulo ``2 pi`` it is a function of the bodies'
+    orientations alone, and the row ``phi = wrap(teeth_a theta_a +- teeth_b theta_b) /
+    teeth_b`` (wrapped to [-pi, pi)) holds for any number of turns with no stored turn
+    count, as meshing teeth fix the pair's relative position modulo one tooth. A velocity-level relation of the
     rates would drift by the integrator's error; an integral of the angles would need state
     beyond the bodies' positions. The projection stays on the right branch while the error
     is below half a tooth, ``pi / teeth_b`` rad of gear b.
