@@ -34,6 +34,7 @@ from robustmbs.study import (
     default_config,
     load_config,
     run_study,
+    sensitivity,
     validate_config,
 )
 from robustmbs.study._case import sample_parameters
@@ -313,7 +314,6 @@ def test_sobol_indices_of_the_case_and_an_input_that_cannot_matter():
     # give the very same model as A); the other two groups share the variance: the total
     # indices are at least the first-order ones within their intervals, and sum to about 1
     # for this additive-ish model (1 within 0.35 at N = 128).
-    from robustmbs.study import sensitivity
 
     data = quarter_case()
     data["uncertainty"]["bodies"]["unsprung"] = {"inertia_dispersion": 0.3}
@@ -328,6 +328,23 @@ def test_sobol_indices_of_the_case_and_an_input_that_cannot_matter():
         assert idx["sprung"]["total"] + idx["stiffness_tyre"]["total"] == pytest.approx(1.0, abs=0.35)
     # the comfort of the quarter car is driven by the sprung mass far more than by the tyre
     assert d["indices"]["comfort"]["sprung"]["total"] > d["indices"]["comfort"]["stiffness_tyre"]["total"]
+
+
+def test_sensitivity_on_the_general_route_equals_the_affine_route():
+    """The general (re-linearising) route evaluates the pick-freeze rows themselves: the same
+    indices as the affine route to the two routes' agreement (1e-8, as above). (It once
+    redrew the study's Monte Carlo samples instead: every block equal, the indices garbage.)"""
+    case = build_case(validate_config(quarter_case()))
+    assert case.affine
+    general = dataclasses.replace(case, affine=False)
+    a = sensitivity(case, n=16, speed=20.0).as_dict(case.performance_names)["indices"]
+    g = sensitivity(general, n=16, speed=20.0).as_dict(case.performance_names)["indices"]
+    assert a.keys() == g.keys()
+    for comp in a:
+        for group in a[comp]:
+            for kind in ("first", "total"):
+                assert g[comp][group][kind] == pytest.approx(a[comp][group][kind], rel=1e-6, abs=1e-9), \
+                    (comp, group, kind)
 
 
 def test_each_samples_inputs_are_in_the_results_beside_its_outputs(tmp_path):

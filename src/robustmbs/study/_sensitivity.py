@@ -126,7 +126,9 @@ def sensitivity(config: Any, d: Any = None, *, n: int = 64, speed: float | None 
         if case.affine:  # the affine route's bank: slopes of zero length are never used at d itself
             arrays = {**arrays, **{f"{x}_{k}": np.zeros_like(arrays[x]) for k in range(case.n_d)
                                    for x in ("C", "Dv")}}
-        bank = CaseBank(arrays, np.ones(sl.stop - sl.start, bool), tuple(d))
+        # the rows' germs go with the bank: the general route re-linearises from them (without
+        # them it would redraw the study's own Monte Carlo samples, not the pick-freeze rows)
+        bank = CaseBank(arrays, np.ones(sl.stop - sl.start, bool), tuple(d), germs=rows[sl])
         prob = CaseProblem(case, speed=v, bank=lambda level, b=bank: b, n_samples=bank.n_samples, threads=threads)
         G[sl] = prob.performance_batch(d[None], lv)[0][0]
     N, ng = int(n), len(design.names)
