@@ -21,7 +21,7 @@ from robustmbs.stochastic import run_monte_carlo
 from robustmbs.study._case import Case, as_case
 from robustmbs.study._case_frequency import CaseProblem
 from robustmbs.study._case_time import CaseTimeDomain, time_run
-from robustmbs.study._run import CaseSession, _grids, _method, calibrate_speed, nominal_bank
+from robustmbs.study._run import TIME_DIMS, CaseSession, _grids, _method, _time_units, calibrate_speed, nominal_bank
 
 __all__ = ["DesignRun", "Optimisation", "Propagation", "optimize_design", "propagate", "robustness_study",
            "simulate_design"]
@@ -180,6 +180,7 @@ def propagate(config: Any, d: Any = None, *, n_samples: int | None = None,
                 store=None if session.samples_dir is None else session.samples_dir / "propagate_time",
                 resume=resume, progress=progress,
                 metadata={**session.common_meta, "d": d.tolist(), "speed": v, "stage": "propagate"},
+                dims=TIME_DIMS, units=_time_units(case),
             )
             G = np.asarray(res.outputs["G"].values)[:, 0]
             ok = res.status == 0

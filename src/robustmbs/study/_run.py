@@ -467,6 +467,15 @@ def _g_units(case: Case) -> str:
         f"{o.name} {o.units}" for o in case.outputs)
 
 
+#: Dimensions of the time-domain stores' outputs after ``sample`` (CaseTimeDomain's G and psd).
+TIME_DIMS: dict[str, tuple[str, ...]] = {"G": ("design", "g"), "psd": ("design", "g", "frequency")}
+
+
+def _time_units(case: Case) -> dict[str, str]:
+    """Units of the time-domain stores' outputs."""
+    return {"G": _g_units(case), "psd": "(component units)^2/Hz"}
+
+
 def _bank_dims(case: Case) -> dict[str, tuple[str, ...]]:
     """The linearisation bank's dimensions after ``sample`` (robustmbs.study._case_frequency.
     linear_arrays): tangent coordinates, the input matrices' order (B0, B1, B2), the inputs, the
@@ -609,8 +618,7 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
                 metadata={**session.common_meta, "stage": "time_domain", "level": level,
                           "designs": [d_init.tolist(), d_opt.tolist()], "speed": speed, "record": rec.__dict__,
                           "method": time_method(cfg)},
-                dims={"G": ("design", "g"), "psd": ("design", "g", "frequency")},
-                units={"G": _g_units(case), "psd": "(component units)^2/Hz"},
+                dims=TIME_DIMS, units=_time_units(case),
             )
             session.recomputed += list(tres.recomputed)
             if not np.any(tres.status == 0):
