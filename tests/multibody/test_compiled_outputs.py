@@ -181,3 +181,21 @@ def test_energy_balance_over_a_long_run_reaches_round_off():
     assert e1 / e2 > 12.0, (e1, e2)
     assert e2 < 1e-6
     assert _balance(model, 2.0**-14, 2.0, 0.5) < 1e-11
+
+
+def test_callable_sources_work_is_input_on_the_numpy_path():
+    # a Python-callable actuator (the numpy path): its work is input, and the balance is
+    # RK4's O(h^4) (measured over 1 s at 20 and 10 ms: 4.0e-6 and 2.7e-7 J, a ratio of 15)
+    m = mb.Model(gravity=(0, 0, -9.81))
+    arm = m.add_body("arm", mass=1.0, inertia=np.diag([1e-3] * 3), position=(1, 0, 0))
+    m.add_joint(mb.Revolute(m.ground, arm, point=(0, 0, 0), axis=(0, 1, 0)))
+    m.add_force(mb.SpringDamper(m.ground, (0, 0, 1), arm, (1, 0, 0), stiffness=50.0,
+                                damping=0.5))
+    m.add_force(mb.Actuator(arm, (1, 0, 0), force=lambda t, P, V: np.array([0.0, 0.0, 1.0])
+                            * np.sin(t)))
+    err = []
+    for dt in (2e-2, 1e-2):
+        res = mb.simulate(m, t_end=1.0, dt=dt, energies=True, guard=False)
+        assert abs(res.energy("input")[-1]) > 0.1 and res.energy("dissipated")[-1] > 0.1
+        err.append(np.max(np.abs(res.energy("balance"))))
+    assert err[0] / err[1] > 12.0 and err[1] < 1e-6, err
