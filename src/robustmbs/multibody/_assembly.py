@@ -101,10 +101,10 @@ from robustmbs.multibody._signals import as_motion
 __all__ = ["Assembly", "BoundModel", "Parameters", "State"]
 
 #: Models with this many independent constraint rows or more get their rows in a banded
-#: order (:meth:`Assembly._banded_order`); measured (benchmarks/bench_engine.py, part 3),
-#: the envelope Cholesky after the reordering is 3.5x faster than the dense one at a
-#: 10-link chain's 50 rows and 100x at 250 rows, and the factorisation is then most of a
-#: step. Below, the order (and every result bit for bit) is unchanged.
+#: order (:meth:`Assembly._banded_order`). Measured (benchmarks/bench_engine.py, part 3):
+#: a 50-link chain's 250 rows factorise in 0.07 ms, in 0.58 ms in the joints' order and
+#: 3.4 ms by the dense loops; 1000 rows in 0.8, 41 and 235 ms. Below, the joints' order
+#: (and every result bit for bit) is kept: there the factorisation is a few us.
 BANDED_ROWS = 64
 
 

@@ -285,7 +285,8 @@ def _cholesky(A, n):
     bit for bit that of the plain dense loops (same terms, same order). With the rows of
     a large model in a banded order (``Assembly.dyn_rows``, reverse Cuthill-McKee) this is
     O(n b^2) for a band b instead of O(n^3 / 3): measured in benchmarks/bench_engine.py
-    (a 50-link chain's 250 rows, 9.2 ms -> 0.09 ms per factorisation)."""
+    (a 50-link chain's 250 rows, 3.4 ms -> 0.07 ms per factorisation; 1000 rows, 235 ms ->
+    0.8 ms)."""
     for i in range(n):
         f = 0
         while f < i and A[i, f] == 0.0:
