@@ -1,5 +1,5 @@
 """Fault injection on a whole study through the command line (issue 12: nothing lost, nothing
-silently wrong). Not a test of the suite: a longer script (about 5 minutes on a loaded 2-core
+silently wrong). Not a test of the suite: a longer script (about 7 minutes on a loaded 2-core
 machine) that prints a table of outcomes and exits non-zero on any failure.
 
 A small quarter-car study (the case of ``tests/study/test_cases.py:quarter_case()``, as TOML,
@@ -29,6 +29,14 @@ fault there. The checks:
     A run held inside its time-domain stage while a second run into the same folder starts:
     the second is refused (exit 2, "in use", naming the holder, no traceback) and the first
     ends with the uninterrupted run's numbers.
+``dask``
+    The study on a Dask scheduler and two worker processes started here (``dask worker
+    --no-nanny``: nothing restarts a killed one), 1-sample time-domain blocks: (1) one worker
+    killed (SIGKILL) once the time-domain stage has stored a block: the other finishes the
+    run with the numbers of an uninterrupted serial run; (2) in a new folder, every worker
+    killed there: the run must stop within ``execution.no_worker_timeout`` with exit code 2 and
+    one ``error:`` line (no hang, no traceback), keeping its blocks; (3) a new worker and
+    ``--resume``: the serial run's numbers, the blocks stored before the kill reused.
 ``guard``
     The reference vehicle with ``tyre_stiffness = 2e7`` N/m (``[model.arguments]``) at dt =
     1/512 s: ``robustmbs propagate --solver nonlinear`` must count its samples failed (or
@@ -36,7 +44,7 @@ fault there. The checks:
 
 Usage::
 
-    .venv/bin/python benchmarks/fault_injection.py [--seeds 2] [--keep DIR] [--only kill,fsize,...]
+    .venv/bin/python benchmarks/fault_injection.py [--seeds 2] [--keep DIR] [--only kill,dask,fsize,...]
 """
 
 from __future__ import annotations
@@ -424,6 +432,136 @@ def concurrent(work: Path, case: Path, ref: dict, table: Table) -> None:
               f"second: {note}; first: rc {rc1}, summary {'equal' if same else 'DIFFERS ' + err1.strip()[-150:]}")
 
 
+#: Seconds without a live Dask worker before the study stops (``execution.no_worker_timeout``).
+DASK_TIMEOUT = 5.0
+
+
+def _dask_numbers(summary: dict) -> dict:
+    """:func:`numbers` without what names the executor (results do not depend on it)."""
+    out = {k: v for k, v in numbers(summary).items() if k != "config"}
+    out["budget"] = {k: v for k, v in summary["budget"].items() if k not in ("executor", "workers")}
+    return out
+
+
+class _DaskCluster:
+    """A scheduler and ``dask worker --no-nanny`` processes, each its own subprocess."""
+
+    def __init__(self, work: Path):
+        self.file = work / "scheduler.json"
+        self.file.unlink(missing_ok=True)
+        self.env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+        self.scheduler = subprocess.Popen(
+            [PYTHON, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+             "--no-dashboard", "--scheduler-file", str(self.file)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=self.env)
+        self.workers: list[subprocess.Popen] = []
+        t0 = time.monotonic()
+        while not self.file.is_file() or not self.file.read_text().strip():
+            if time.monotonic() - t0 > 60 or self.scheduler.poll() is not None:
+                raise RuntimeError("the Dask scheduler did not start")
+            time.sleep(0.1)
+        time.sleep(0.2)  # the file is written in one go, but give the scheduler its moment
+        self.address = json.loads(self.file.read_text())["address"]
+
+    def add_workers(self, n: int) -> list[subprocess.Popen]:
+        from distributed import Client
+
+        new = [subprocess.Popen(
+            [PYTHON, "-m", "distributed.cli.dask_worker", self.address, "--nthreads", "1", "--no-nanny",
+             "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=self.env)
+            for _ in range(n)]
+        self.workers += new
+        with Client(self.address, set_as_default=False, timeout=30) as client:
+            t0 = time.monotonic()
+            while len(client.scheduler_info(n_workers=-1)["workers"]) < len(self.alive()):
+                if time.monotonic() - t0 > 180:
+                    raise RuntimeError("the Dask workers did not start")
+                time.sleep(0.2)
+        return new
+
+    def alive(self) -> list[subprocess.Popen]:
+        return [w for w in self.workers if w.poll() is None]
+
+    def close(self) -> None:
+        for p in [*self.workers, self.scheduler]:
+            if p.poll() is None:
+                p.kill()
+            p.wait(30)
+
+
+def _first_block(out: Path, proc: subprocess.Popen, limit: float = 300.0) -> bool:
+    """Wait until the time-domain stage of the run in ``out`` has stored a block."""
+    t0 = time.monotonic()
+    while not list((out / "samples" / "time_domain").glob("block-*.nc")):
+        if proc.poll() is not None or time.monotonic() - t0 > limit:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def dask_workers(work: Path, table: Table) -> None:
+    """Workers lost, one and then all, and a resume on a new worker (module notes, ``dask``)."""
+    text = CASE.replace("time_samples = 4", "time_samples = 6").replace("block_size = 2", "block_size = 1")
+    serial_case = work / "dask_serial.toml"
+    serial_case.write_text(text, "utf-8")
+    rc, _, err = run_cli(study_args(serial_case, work / "dask-reference"))
+    ref = read_summary(work / "dask-reference")
+    if rc != 0 or ref is None:
+        table.add("dask", "serial reference", False, f"rc {rc}: {err.strip()[-200:]}")
+        return
+    cluster = _DaskCluster(work)
+    try:
+        case = work / "dask.toml"
+        case.write_text(text.replace('executor = "serial"', f'executor = "dask"\nscheduler = "{cluster.address}"\n'
+                                     f"no_worker_timeout = {DASK_TIMEOUT}"), "utf-8")
+        # (1) one of two workers killed mid-stage: the other one finishes the run
+        cluster.add_workers(2)
+        out = work / "dask-one-lost"
+        child = Child(study_args(case, out))
+        landed = _first_block(out, child.proc)
+        if landed:
+            cluster.alive()[0].send_signal(signal.SIGKILL)
+        rc, _, err = child.wait()
+        s = read_summary(out)
+        same = s is not None and _dask_numbers(s) == _dask_numbers(ref)
+        table.add("dask", "one of two workers killed", landed and rc == 0 and same,
+                  ("" if landed else "the kill did not land in the time-domain stage; ")
+                  + (f"summary {'equal' if same else 'DIFFERS'}" if rc == 0 else f"rc {rc}: {err.strip()[-200:]}"))
+        # (2) every worker killed mid-stage: a clear stop within the timeout, blocks kept
+        cluster.add_workers(2 - len(cluster.alive()))
+        out = work / "dask-all-lost"
+        child = Child(study_args(case, out))
+        landed = _first_block(out, child.proc)
+        for w in cluster.alive():
+            w.send_signal(signal.SIGKILL)
+        killed = time.monotonic()
+        try:
+            rc, _, err = child.wait(timeout=DASK_TIMEOUT + 120)
+        except subprocess.TimeoutExpired:
+            child.proc.kill()
+            child.wait()
+            table.add("dask", "every worker killed", False, f"HANGS: no end {DASK_TIMEOUT + 120:g} s after the kill")
+            return
+        waited = time.monotonic() - killed
+        ok, note = clean_error(rc, err)
+        kept = {p.name: p.stat().st_mtime_ns for p in (out / "samples" / "time_domain").glob("block-*.nc")}
+        ok = ok and landed and "no live Dask worker" in note and DASK_TIMEOUT <= waited < DASK_TIMEOUT + 60
+        table.add("dask", "every worker killed", ok and bool(kept) and read_summary(out) is None,
+                  f"stopped {waited:.1f} s after the kill (timeout {DASK_TIMEOUT:g} s), {len(kept)} of 6 "
+                  f"blocks kept: {note}")
+        # (3) a new worker, --resume: the serial run's numbers, the kept blocks reused
+        cluster.add_workers(1)
+        rc, _, err = run_cli(study_args(case, out, resume=True))
+        s = read_summary(out)
+        same = s is not None and _dask_numbers(s) == _dask_numbers(ref)
+        reused = all((out / "samples" / "time_domain" / n).stat().st_mtime_ns == t for n, t in kept.items())
+        table.add("dask", "a new worker, then --resume", rc == 0 and same and reused,
+                  (f"summary {'equal' if same else 'DIFFERS'}, the {len(kept)} kept blocks "
+                   f"{'reused' if reused else 'WRITTEN AGAIN'}") if rc == 0 else f"rc {rc}: {err.strip()[-200:]}")
+    finally:
+        cluster.close()
+
+
 def guards(work: Path, table: Table) -> None:
     text = (ROOT / "src" / "robustmbs" / "study" / "reference_study.toml").read_text("utf-8")
     text = text.replace('factory = "reference_vehicle"',
@@ -445,13 +583,35 @@ def guards(work: Path, table: Table) -> None:
     status = next((x for x in out.replace("\n", " ").split(", ") if x.startswith("status")), "")
     ok = rc == 0 and status.startswith("status") and not status.startswith("status 0")
     table.add("guard", "simulate, tyre 2e7 N/m, dt 1/512 s", ok, " ".join(status.split())[:160])
+    # where the case allows refinement (solver.refine): the same samples valid, at a finer step,
+    # and their mean G within a few per cent of the frequency path's on the same samples (40 s
+    # records: at 6 s the periodogram's own noise is +-25 % on two samples, default tyre too)
+    refined = work / "stiff_tyre_refined.toml"
+    refined.write_text(text.replace("[solver]\n", "[solver]\nrefine = 3\n", 1).replace(
+        "time_duration = 6.0", "time_duration = 40.0", 1), "utf-8")
+    got = {}
+    for solver in ("nonlinear", "frequency"):
+        rc, out, err = run_cli(["propagate", str(refined), "--solver", solver, "--samples", "2"])
+        got[solver] = (rc, out, err)
+    rc, out, err = got["nonlinear"]
+    line = next((x for x in out.splitlines() if "failed)" in x), "")
+
+    def means(text: str) -> list[float]:
+        return [float(x.split("mean ")[1].split()[0]) for x in text.splitlines() if ": mean " in x]
+
+    mt, mf = means(out), means(got["frequency"][1])
+    rel = [abs(a / b - 1.0) for a, b in zip(mt, mf, strict=False)]
+    ok = rc == 0 and "(0 failed)" in line and len(rel) == len(mf) > 0 and max(rel) < 0.05
+    table.add("guard", "propagate, same, solver.refine = 3", ok,
+              (f"{line.strip()}; mean G time/frequency - 1: " + ", ".join(f"{r:.3f}" for r in rel))[:160]
+              if rc == 0 else f"rc {rc}: {err.strip()[-150:]}")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=2, help="kill chains (seed 0 includes the figures and the report)")
     ap.add_argument("--keep", type=Path, default=None, help="work in this folder and keep it")
-    ap.add_argument("--only", default="kill,damaged,fsize,concurrent,guard", help="comma-separated checks")
+    ap.add_argument("--only", default="kill,damaged,fsize,concurrent,guard,dask", help="comma-separated checks")
     a = ap.parse_args()
     only = set(a.only.split(","))
     work = a.keep if a.keep is not None else Path(tempfile.mkdtemp(prefix="robustmbs-faults-"))
@@ -461,7 +621,8 @@ def main() -> int:
     table = Table()
     t0 = time.perf_counter()
     try:
-        ref, durations, ref_out = reference(work, case, table)
+        ref, durations, ref_out = (reference(work, case, table) if only - {"guard", "dask"}
+                                   else (None, {}, work))
         if "damaged" in only:
             damaged_blocks(work, case, ref, ref_out, table)
         if "concurrent" in only:
@@ -470,6 +631,8 @@ def main() -> int:
             file_size_limit(work, case, ref, ref_out, table)
         if "guard" in only:
             guards(work, table)
+        if "dask" in only:
+            dask_workers(work, table)
         if "kill" in only:
             kill_chains(work, case, ref, durations, a.seeds, table)
     finally:
