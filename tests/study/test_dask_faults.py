@@ -120,3 +120,38 @@ def test_every_worker_killed_then_a_new_worker_and_resume(tmp_path):
     assert again["store"]["recomputed_blocks"] == []
     # the blocks stored before the kill were reused, not written again
     assert {n: (blocks / n).stat().st_mtime_ns for n in kept} == kept
+
+
+@pytest.mark.slow
+def test_a_result_lost_with_its_worker_after_finishing_stops_too():
+    # a block finished, then its worker killed before the result was fetched: the scheduler
+    # computes it again, which needs a live worker; without one the fetch must stop as a wait
+    # for a block does (it waited for ever before)
+    import operator
+
+    from distributed import Client, LocalCluster
+
+    from robustmbs.stochastic import DaskExecutor
+
+    with LocalCluster(n_workers=0, processes=False, protocol="tcp", host="127.0.0.1",
+                      dashboard_address=":0") as cluster, \
+            Client(cluster, set_as_default=False) as client:
+        worker = _worker(cluster.scheduler_address)
+        try:
+            _wait_for_workers(client, 1, [worker])
+            with DaskExecutor(address=cluster.scheduler_address, no_worker_timeout=1.0) as ex:
+                fut = ex.client.submit(operator.neg, 3, pure=False)
+                t0 = time.monotonic()
+                while not fut.done():
+                    assert time.monotonic() - t0 < 60
+                    time.sleep(0.05)
+                worker.send_signal(signal.SIGKILL)
+                worker.wait(30)
+                t0 = time.monotonic()
+                with pytest.raises(SimulationError, match=r"no live Dask worker .* for 1 s with items pending"):
+                    ex._fetch(fut)
+                assert time.monotonic() - t0 < 20
+        finally:
+            if worker.poll() is None:
+                worker.kill()
+            worker.wait(30)
