@@ -72,6 +72,17 @@ def test_model_file_case_runs_and_gives_the_factory_case_numbers(tmp_path):
     assert a["d_opt"] != a["d_init"] and a["init"]["n_failed"] == 0
     assert summaries[0]["case"]["model"] == "file:quarter_car_model.toml"
     assert summaries[1]["case"]["model"] == "quarter_car"
+    # the store records the model's digest: after an edit of the model file (the case file
+    # unchanged), --resume refuses the old samples, naming what differs, instead of mixing
+    # samples of two models
+    model = tmp_path / "quarter_car_model.toml"
+    model.write_text(model.read_text("utf-8").replace("tyre_damping = 0.0", "tyre_damping = 50.0"), "utf-8")
+    case, out = tmp_path / "quarter_car_file_case.toml", tmp_path / "out_quarter_car_file_case"
+    res = runner.invoke(app, ["study", str(case), "--out", str(out), "--no-report", "--resume"])
+    flat = " ".join(res.output.split())
+    assert res.exit_code != 0 and "Traceback" not in flat, res.output
+    assert "settings that differ" in flat and "'model' (store 'sha256:" in flat, res.output
+    assert json.loads((out / "summary.json").read_text("utf-8")) == summaries[0]  # the first run's kept
 
 
 def test_model_file_case_errors(tmp_path):

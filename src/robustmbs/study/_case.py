@@ -21,7 +21,9 @@ from __future__ import annotations
 import contextlib
 import fnmatch
 import functools
+import hashlib
 import importlib
+import inspect
 import json
 import sys
 from collections.abc import Iterator, Sequence
@@ -235,6 +237,9 @@ class Case:
         Every design variable is a damping coefficient of linear dampers between dynamic
         bodies: the linear model is affine in d with ``M``, ``K``, ``B`` fixed (the fast
         frequency path: one linearisation per sample, closed-form slopes, rank updates).
+    model_digest : str
+        ``sha256:<hex>`` of the built model (:func:`_model_digest`): what the samples depend
+        on beyond the case file's text (a model file's or a factory's contents).
     """
 
     config: CaseConfig
@@ -247,6 +252,7 @@ class Case:
     excitation: Excitation
     affine: bool
     _laws: tuple = field(repr=False, default=())
+    model_digest: str = ""
 
     @property
     def design_names(self) -> tuple[str, ...]:
@@ -455,7 +461,33 @@ def build_case(config: CaseConfig, base_dir: str | Path | None = None) -> Case:
     affine = all(t.quantity == "damping" and _between_dynamic(model, forces[t.name], dynamic)
                  for v in variables for t in v.targets)
     return Case(config=config, base_dir=base, model=model, asm=asm, variables=tuple(variables),
-                outputs=tuple(outputs), points=points, excitation=excitation, affine=affine, _laws=tuple(laws))
+                outputs=tuple(outputs), points=points, excitation=excitation, affine=affine, _laws=tuple(laws),
+                model_digest=_model_digest(model, config, base))
+
+
+def _model_digest(model: mb.Model, config: CaseConfig, base: Path | None) -> str:
+    """``sha256:<hex>`` of what the case's model is: its model file (:func:`robustmbs.multibody.
+    dump_model`: every body, joint, element and number, whatever file or factory built it), or,
+    for a model holding Python callables (which have no text), the bytes of the model file or
+    of the factory's source file. The results store records it, so that ``--resume`` after an
+    edit of the model file or the factory refuses the old samples instead of mixing them in."""
+    try:
+        text = mb.dump_model(model).encode("utf-8")
+    except InputError:  # a callable in the model: the source it came from stands for it
+        if config.model.file is not None:
+            path = Path(config.model.file)
+            path = path if path.is_absolute() else (Path.cwd() if base is None else base) / path
+        else:
+            fn = _factory(config.model.source, base)
+            try:
+                path = Path(inspect.getsourcefile(fn) or "")
+            except TypeError:  # a built-in or C function: no source to read
+                path = Path("")
+        try:
+            text = path.read_bytes() + json.dumps(config.model.arguments, sort_keys=True, default=str).encode()
+        except OSError:
+            return ""
+    return "sha256:" + hashlib.sha256(text).hexdigest()
 
 
 def _between_dynamic(model: mb.Model, el: Any, dynamic: set[str]) -> bool:
@@ -713,7 +745,7 @@ def _excitation(config: CaseConfig, asm: mb.Assembly, model: mb.Model, pc: Probl
 
 
 @functools.lru_cache(maxsize=8)
-def _cached(text: str, base: str | None) -> Case:
+def _cached(text: str, base: str | None, stamp: tuple[int, int] | None = None) -> Case:
     from robustmbs.study._case_config import validate_config
 
     return build_case(validate_config(json.loads(text)), base)
@@ -731,8 +763,18 @@ def as_case(config: Any) -> Case:
 
 
 def case_of(config: CaseConfig, base_dir: str | Path | None = None) -> Case:
-    """The built case of ``config`` (cached per process: evaluators rebuild it in workers)."""
-    return _cached(config.model_dump_json(), None if base_dir is None else str(base_dir))
+    """The built case of ``config`` (cached per process: evaluators rebuild it in workers;
+    a model file's modification time and size are part of the key, so that an edited model
+    file is read again)."""
+    base = None if base_dir is None else str(base_dir)
+    stamp = None
+    if config.model.file is not None:
+        path = Path(config.model.file)
+        path = path if path.is_absolute() else (Path.cwd() if base is None else Path(base)) / path
+        with contextlib.suppress(OSError):
+            st = path.stat()
+            stamp = (st.st_mtime_ns, st.st_size)
+    return _cached(config.model_dump_json(), base, stamp)
 
 
 # -- samples of X = (X^d, X^f) ----------------------------------------------------------------------

@@ -247,7 +247,7 @@ class CaseSession:
         self.common_meta = {"case": json.dumps({k: v for k, v in data.items() if k not in ("budget", "execution",
                                                                                             "name")},
                                                sort_keys=True, default=str),
-                            "seed": cfg.seed}
+                            "model": case.model_digest, "seed": cfg.seed}
         self.n_samples = n_samples
         self.recomputed: list[str] = []
         self._banks: dict[float, CaseBank] = {}
