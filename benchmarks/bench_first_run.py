@@ -6,6 +6,18 @@ fresh ``pip install``), the second finds the first one's. ``--compare`` adds a f
 ``--no-compile-ahead`` (the kernels compiled one after the other as the stages reach them,
 as before issue 14), in its own empty cache. Stage times come from each run's summary.json.
 
+Measured (``--clone``, the reference study, this project's 2-core machine, 2026-12-20, shared
+with other work; wall times, stage times from summary.json):
+
+=========================  ========  ======  ==========  ==============================
+run                        load      wall    of stages   compile-ahead
+=========================  ========  ======  ==========  ==============================
+first (empty cache), 84e2ca6  3-4    204 s   116 s       83 s (frequency 55, time 78)
+second (cache warm)        3-4       118 s   113 s       none
+first (empty cache), 43e1fe1  7-10   772 s   276 s       481 s (frequency 349, time 450)
+second (cache warm)        5-7       269 s   257 s       none
+=========================  ========  ======  ==========  ==============================
+
 Usage::
 
     python benchmarks/bench_first_run.py                # the reference study, first and second run
