@@ -9,14 +9,14 @@ as before issue 14), in its own empty cache. Stage times come from each run's su
 Measured (``--clone``, the reference study, this project's 2-core machine, 2026-12-20, shared
 with other work; wall times, stage times from summary.json):
 
-=========================  ========  ======  ==========  ==============================
-run                        load      wall    of stages   compile-ahead
-=========================  ========  ======  ==========  ==============================
-first (empty cache), 84e2ca6  3-4    204 s   116 s       83 s (frequency 55, time 78)
-second (cache warm)        3-4       118 s   113 s       none
-first (empty cache), 43e1fe1  7-10   772 s   276 s       481 s (frequency 349, time 450)
-second (cache warm)        5-7       269 s   257 s       none
-=========================  ========  ======  ==========  ==============================
+==============================  =====  ======  =========  ==================================
+run                             load   wall    stages     compile-ahead
+==============================  =====  ======  =========  ==================================
+first (empty cache), 84e2ca6    3-4    204 s   116 s      83 s (frequency 55 s, time 78 s)
+second (cache warm), 84e2ca6    3-4    118 s   113 s      none
+first (empty cache), 43e1fe1    7-10   772 s   276 s      481 s (frequency 349 s, time 450 s)
+second (cache warm), 43e1fe1    5-7    269 s   257 s      none
+==============================  =====  ======  =========  ==================================
 
 Usage::
 
