@@ -139,6 +139,17 @@ def test_cost_uses_Y_as_its_own_control_variate_and_drops_failed_rows():
     assert c.D.variance_reduction > 3
 
 
+def test_cost_with_no_further_low_fidelity_rows_is_the_paired_estimate():
+    # a study whose time-domain samples are all its table's samples passes an empty extra
+    rng = np.random.default_rng(7)
+    G = rng.normal(0.8, 0.07, size=(16, 2))
+    lo = G * (1.0 + 0.005 * rng.standard_normal(G.shape))
+    empty = multifidelity_cost(G, lo, np.empty((0, 2)), [0.0, 0.0])
+    none = multifidelity_cost(G, lo, None, [0.0, 0.0])
+    assert (empty.D.value, empty.D.stderr, empty.D.m) == (none.D.value, none.D.stderr, 0)
+    np.testing.assert_array_equal(empty.mean_G.value, none.mean_G.value)
+
+
 def test_bad_inputs_are_refused():
     x = np.ones(8)
     with pytest.raises(InputError, match=r"`lo` must have the shape of `hi`.*\(7,\) and \(8,\)"):

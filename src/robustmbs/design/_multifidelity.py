@@ -115,7 +115,9 @@ def multifidelity_cost(
         )
     n_g = hi.shape[1]
     t = check_target(target, n_g, source="G_hi")
-    if G_lo_extra is None:
+    # no further low-fidelity rows (None, or none left: a study whose time-domain samples are
+    # all its table's samples) is the paired control variate alone
+    if G_lo_extra is None or np.shape(G_lo_extra)[:1] == (0,):
         ex, ok_ex = np.empty((0, n_g)), np.empty(0, dtype=bool)
     else:
         ex, ok_ex = check_samples(G_lo_extra, label="`G_lo_extra`")
