@@ -136,6 +136,8 @@ m = 2.0
 J = [0.02, 0.03, 0.04]
 k = 1500.0
 arm = 0.3
+teeth = 12
+pitch_radius = 0.06
 
 [bodies.a]
 mass = "m"
@@ -180,6 +182,23 @@ position = [8.0, 0.0, 1.0]
 mass = "m"
 principal_moments = "J"
 position = [9.0, 0.0, 1.0]
+[bodies.ga]
+mass = "m"
+principal_moments = "J"
+position = [10.0, 0.0, 1.0]
+[bodies.gb]
+mass = "m"
+principal_moments = "J"
+position = [10.3, 0.0, 1.0]
+[bodies.r]
+mass = "m"
+principal_moments = "J"
+position = [10.0, -0.06, 1.0]
+[bodies.p]
+mass = "m"
+principal_moments = "J"
+position = [12.0, 0.0, 1.0]
+velocity = [0.5, 0.0, 0.0]
 
 [markers.pivot]
 body = "b"
@@ -255,6 +274,43 @@ body_i = "ground"
 body_j = "w"
 point = [9.0, 0.0, 1.0]
 axis = [1.0, 0.0, 0.0]
+[joints.shaft_a]
+type = "revolute"
+body_i = "ground"
+body_j = "ga"
+point = [10.0, 0.0, 1.0]
+axis = [0.0, 0.0, 1.0]
+[joints.shaft_b]
+type = "revolute"
+body_i = "gb"
+body_j = "ground"
+point = [10.3, 0.0, 1.0]
+axis = [0.0, 0.0, 1.0]
+[joints.mesh]
+type = "gear"
+joint_a = "shaft_a"
+joint_b = "shaft_b"
+teeth_a = "teeth"
+teeth_b = 30
+internal = true
+[joints.rack_guide]
+type = "prismatic"
+body_i = "ground"
+body_j = "r"
+point = [10.0, -0.06, 1.0]
+axis = [1.0, 0.0, 0.0]
+[joints.steer]
+type = "rack_pinion"
+pinion = "shaft_a"
+rack = "rack_guide"
+radius = "pitch_radius"
+[joints.rod]
+type = "distance"
+body_i = "ground"
+point_i = [12.0, 0.0, 2.0]
+body_j = "p"
+point_j = [12.0, 0.0, 1.0]
+length = "2 * arm + 0.4"
 
 [elements.link]
 type = "spring_damper"
@@ -310,6 +366,11 @@ point = [6.0, 0.0, 1.0]
 force = [0.0, 1.0, 0.0]
 scale = { type = "harmonic", amplitude = 2.0, frequency = 1.5, phase = 0.2, offset = 0.1 }
 follower = true
+[elements.motor]
+type = "applied_load"
+body = "ga"
+point = [10.0, 0.0, 1.0]
+torque = [0.0, 0.0, 0.5]
 [elements.drag]
 type = "joint_friction"
 joint = "guide_w"
@@ -327,6 +388,9 @@ def _everything_in_python() -> mb.Model:
     c = m.add_body("c", 1.0, J, (2.0, 0, 1.0), orientation=np.array([[0, -1.0, 0], [1.0, 0, 0], [0, 0, 1.0]]))
     d, e, f, h, i, l, w = (m.add_body(n, 2.0, J, (x, 0, 1.0)) for n, x in
                            zip("defhilw", (3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0), strict=True))
+    ga, gb = m.add_body("ga", 2.0, J, (10.0, 0, 1.0)), m.add_body("gb", 2.0, J, (10.3, 0, 1.0))
+    r = m.add_body("r", 2.0, J, (10.0, -0.06, 1.0))
+    p = m.add_body("p", 2.0, J, (12.0, 0, 1.0), velocity=(0.5, 0, 0))
     pivot = mb.Marker(b, (-0.3, 0, 0), np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]))
     g = m.ground
     m.add_joint(mb.Spherical(g, a, (0, 0, 1.5), name="ball"))
@@ -342,6 +406,12 @@ def _everything_in_python() -> mb.Model:
     m.add_joint(mb.PointOnLine(g, i, (7.0, 0, 1.0), (1.0, 0, 0), name="rail"))
     m.add_joint(mb.PointOnPlane(g, l, (8.0, 0, 1.0), (0, 0, 1.0), name="floor"))
     guide = m.add_joint(mb.Prismatic(g, w, (9.0, 0, 1.0), (1.0, 0, 0), name="guide_w"))
+    shaft_a = m.add_joint(mb.Revolute(g, ga, (10.0, 0, 1.0), (0, 0, 1.0), name="shaft_a"))
+    shaft_b = m.add_joint(mb.Revolute(gb, g, (10.3, 0, 1.0), (0, 0, 1.0), name="shaft_b"))
+    m.add_joint(mb.Gear(shaft_a, shaft_b, 12, 30, internal=True, name="mesh"))
+    rack = m.add_joint(mb.Prismatic(g, r, (10.0, -0.06, 1.0), (1.0, 0, 0), name="rack_guide"))
+    m.add_joint(mb.RackPinion(shaft_a, rack, 0.06, name="steer"))
+    m.add_joint(mb.Distance(g, (12.0, 0, 2.0), p, (12.0, 0, 1.0), length=1.0, name="rod"))
     m.add_force(mb.SpringDamper(e, (4.0, 0, 1.0), f, (5.0, 0, 1.0), stiffness=1500.0, damping=3.0,
                                 rest_length=0.9, name="link"))
     m.add_force(mb.CartesianSpringDamper(g, (6.0, 0, 1.0), h, stiffness=(1500.0, 1500.0, 3000.0), damping=5.0,
@@ -358,6 +428,7 @@ def _everything_in_python() -> mb.Model:
                                lambda t: 2.0 * 3.0 * np.pi * np.cos(3.0 * np.pi * t + 0.2),
                                lambda t: -2.0 * (3.0 * np.pi) ** 2 * np.sin(3.0 * np.pi * t + 0.2))
     m.add_force(mb.AppliedLoad(h, (6.0, 0, 1.0), force=(0, 1.0, 0), follower=True, name="wobble", scale=wobble))
+    m.add_force(mb.AppliedLoad(ga, (10.0, 0, 1.0), torque=(0, 0, 0.5), name="motor"))
     m.add_force(mb.JointFriction(guide, 0.1, v_reg=0.01, name="drag"))
     return m
 
@@ -514,8 +585,8 @@ def test_laws_motions_and_references_carry_the_place(tmp_path):
     # a driver before its joint, and a driver of a refused joint (reported once, at the joint)
     moved = EVERYTHING.replace('joint = "hinge"', 'joint = "sleeve"')
     probs = _problems(tmp_path, moved)
-    assert "`joints.crank.joint`: joint 'sleeve' is not a joint listed before this driver; the joints before it: " \
-           "['ball', 'hinge', 'slide', 'lift_drive']" in probs[0]
+    assert "`joints.crank.joint`: joint 'sleeve' is not a joint listed before this driver (it is listed after it: " \
+           "move it above); the joints before it: ['ball', 'hinge', 'slide', 'lift_drive']" in probs[0]
     probs = _problems(tmp_path, EVERYTHING.replace('axis = "pivot.y"', 'axis = [0.0, 0.0, 0.0]'))
     assert len(probs) == 1 and "`joints.hinge`: `axis` of joint 'hinge' must be" in probs[0], probs
 

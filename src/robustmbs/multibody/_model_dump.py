@@ -23,14 +23,17 @@ from robustmbs.multibody._elements import (
     BushingSpringDamper,
     CartesianSpringDamper,
     Cylindrical,
+    Distance,
     Driving,
     Fixed,
+    Gear,
     JointDriver,
     NonlinearSpringDamper,
     Planar,
     PointOnLine,
     PointOnPlane,
     Prismatic,
+    RackPinion,
     Revolute,
     Spherical,
     SpringDamper,
@@ -51,11 +54,15 @@ _CONSTANT_CODE = as_motion("c", 0.0).f.__code__  # type: ignore[union-attr]
 _JOINT_TYPE = {Spherical: "spherical", Revolute: "revolute", Prismatic: "prismatic", Fixed: "fixed",
                Driving: "driving", JointDriver: "joint_driver", Cylindrical: "cylindrical",
                Universal: "universal", Planar: "planar", PointOnLine: "point_on_line",
-               PointOnPlane: "point_on_plane"}
+               PointOnPlane: "point_on_plane", Distance: "distance", Gear: "gear", RackPinion: "rack_pinion"}
 
 
 def _key(name: str) -> str:
     return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else json.dumps(name)
+
+
+class _Int(int):
+    """An integer written as a TOML integer (a gear's teeth); every other number is a float."""
 
 
 def _value(v: Any) -> str:
@@ -63,6 +70,8 @@ def _value(v: Any) -> str:
     string), lists and inline tables."""
     if isinstance(v, bool):
         return "true" if v else "false"
+    if isinstance(v, _Int):
+        return str(int(v))
     if isinstance(v, int | float | np.floating | np.integer):
         return repr(float(v))
     if isinstance(v, str):
@@ -111,6 +120,15 @@ def _joint(j: Any) -> dict:
         raise InputError(f"{label}: type {type(j).__name__} has no model-file form")
     if isinstance(j, JointDriver):
         return {"type": t, "joint": j.joint.name, "motion": _motion(j.motion, label)}
+    if isinstance(j, Gear):
+        return {"type": t, "joint_a": j.joint_a.name, "joint_b": j.joint_b.name, "teeth_a": _Int(j.teeth_a),
+                "teeth_b": _Int(j.teeth_b), "internal": j.internal}
+    if isinstance(j, RackPinion):
+        return {"type": t, "pinion": j.pinion.name, "rack": j.rack.name, "radius": j.radius}
+    if isinstance(j, Distance):
+        # the length always: the default (the reference distance) is a float read back exactly
+        return {"type": t, "body_i": j.body_i.name, "point_i": j.point, "body_j": j.body_j.name,
+                "point_j": j.point_j, "length": j.length}
     out: dict[str, Any] = {"type": t, "body_i": j.body_i.name, "body_j": j.body_j.name, "point": j.point}
     if isinstance(j, Universal):
         out.update(axis_i=j.axis, axis_j=j.axis_j)

@@ -36,6 +36,7 @@ from pydantic import (
     Discriminator,
     Field,
     PlainValidator,
+    StrictBool,
     Tag,
     TypeAdapter,
     ValidationError,
@@ -50,14 +51,17 @@ from robustmbs.multibody._elements import (
     BushingSpringDamper,
     CartesianSpringDamper,
     Cylindrical,
+    Distance,
     Driving,
     Fixed,
+    Gear,
     JointDriver,
     NonlinearSpringDamper,
     Planar,
     PointOnLine,
     PointOnPlane,
     Prismatic,
+    RackPinion,
     Revolute,
     Spherical,
     SpringDamper,
@@ -381,11 +385,53 @@ class JointDriverSpec(_S):
     motion: MotionSpec
 
 
+class DistanceSpec(_Pair):
+    """``point_i`` of body i and ``point_j`` of body j kept ``length`` apart [m] (default:
+    their distance at the reference configuration)."""
+
+    type: Literal["distance"]
+    point_i: Vec
+    point_j: Vec
+    length: Num | None = None
+
+
+class GearSpec(_S):
+    """Two revolute (or cylindrical) joints to the ground turning in the ratio of their teeth;
+    ``joint_a`` and ``joint_b`` name joints listed before the gear."""
+
+    type: Literal["gear"]
+    joint_a: Name
+    joint_b: Name
+    teeth_a: Num
+    teeth_b: Num
+    internal: StrictBool = False
+
+
+class RackPinionSpec(_S):
+    """A prismatic joint's travel following a revolute joint's rotation, ``x = radius theta``;
+    ``pinion`` and ``rack`` name joints listed before it."""
+
+    type: Literal["rack_pinion"]
+    pinion: Name
+    rack: Name
+    radius: Num
+
+
 JOINT_TYPES: dict[str, type] = {
     "spherical": SphericalSpec, "revolute": RevoluteSpec, "prismatic": PrismaticSpec, "fixed": FixedSpec,
     "driving": DrivingSpec, "joint_driver": JointDriverSpec, "cylindrical": CylindricalSpec,
     "universal": UniversalSpec, "planar": PlanarSpec, "point_on_line": PointOnLineSpec,
-    "point_on_plane": PointOnPlaneSpec}
+    "point_on_plane": PointOnPlaneSpec, "distance": DistanceSpec, "gear": GearSpec,
+    "rack_pinion": RackPinionSpec}
+
+#: The joint types that couple other joints: what they are called in messages, and for each
+#: key that names a joint (which must be listed before), the joint types it may name (None:
+#: the constructor's check, as for a driver of a revolute, cylindrical or prismatic joint).
+_ROTARY = ("revolute", "cylindrical")
+_COUPLED: dict[type, tuple[str, dict[str, tuple[str, ...] | None]]] = {
+    JointDriverSpec: ("driver", {"joint": None}),
+    GearSpec: ("gear", {"joint_a": _ROTARY, "joint_b": _ROTARY}),
+    RackPinionSpec: ("rack and pinion", {"pinion": _ROTARY, "rack": ("prismatic",)})}
 
 
 # -- force elements ------------------------------------------------------------------------
@@ -676,6 +722,17 @@ class _Values:
                              for i, r in enumerate(raw)])
         return np.diag(self.vec(raw, where, n))
 
+    def teeth(self, raw: Any, where: str) -> int:
+        """A number of teeth: a whole number >= 1 (a number or an expression); 0 if refused."""
+        v = self._scalar(raw, where)
+        if math.isnan(v):
+            return 0
+        if not v.is_integer() or v < 1:
+            self.add(where, f"a number of teeth must be a whole number >= 1, got {v!r}"
+                            + (f" (from {raw!r})" if isinstance(raw, str) else ""))
+            return 0
+        return int(v)
+
     def law(self, raw: Any, where: str) -> list:
         out = []
         for k, item in enumerate(raw):
@@ -866,23 +923,47 @@ def _build(spec: ModelFileSpec, source: str, overrides: dict[str, Any]) -> Model
         return val.vec(raw, where, 3, marker="axis")
 
     joints: dict[str, Any] = {}
+    order = list(spec.joints)
+
+    def coupled(ref: str, where: str, n: str, what: str, types: tuple[str, ...] | None) -> Any:
+        """The joint ``ref`` that joint ``n`` (a ``what``) couples, None with a problem recorded."""
+        if ref in joints:
+            t = spec.joints[ref].type
+            if types is None or t in types:
+                return joints[ref]
+            val.add(where, f"joint {ref!r} is a {t!r} joint; this key of a {what} names a "
+                           f"{' or '.join(map(repr, types))} joint")
+            return None
+        if ref in order[: order.index(n)]:
+            val.silent += 1  # listed before but refused: its own problem is reported
+        elif ref == n:
+            val.add(where, f"a {what} cannot couple itself; the joints before it: {list(joints)}")
+        else:
+            # the joints are built in the file's order, as the model adds them
+            later = " (it is listed after it: move it above)" if ref in order else ""
+            val.add(where, f"joint {ref!r} is not a joint listed before this {what}{later}; the joints "
+                           f"before it: {list(joints)}")
+        return None
+
     for n, j in spec.joints.items():
         w = f"joints.{n}"
         n0 = val.count()
         try:
-            if isinstance(j, JointDriverSpec):
-                target = joints.get(j.joint)
-                if target is None and j.joint in list(spec.joints)[: list(spec.joints).index(n)]:
-                    val.silent += 1  # listed before but refused: its own problem is reported
-                    continue
-                if target is None:
-                    earlier = list(joints)
-                    val.add(w + ".joint", f"joint {j.joint!r} is not a joint listed before this driver; the joints "
-                                          f"before it: {earlier}")
-                    continue
-                motion = val.motion(j.motion, w + ".motion", spec.inputs)
-                if val.count() == n0:
-                    joints[n] = JointDriver(target, motion, name=n)
+            if type(j) in _COUPLED:
+                what, keys = _COUPLED[type(j)]
+                targets = [coupled(getattr(j, k), f"{w}.{k}", n, what, types) for k, types in keys.items()]
+                if isinstance(j, JointDriverSpec):
+                    motion = val.motion(j.motion, w + ".motion", spec.inputs)
+                    if val.count() == n0:
+                        joints[n] = JointDriver(*targets, motion, name=n)
+                elif isinstance(j, GearSpec):
+                    teeth = [val.teeth(getattr(j, k), f"{w}.{k}") for k in ("teeth_a", "teeth_b")]
+                    if val.count() == n0:
+                        joints[n] = Gear(*targets, *teeth, internal=j.internal, name=n)
+                else:
+                    radius = val.num(j.radius, w + ".radius")
+                    if val.count() == n0:
+                        joints[n] = RackPinion(*targets, radius, name=n)
                 continue
             bi, bj = body(j.body_i, w + ".body_i"), body(j.body_j, w + ".body_j")
             if isinstance(j, SphericalSpec):
@@ -894,6 +975,12 @@ def _build(spec: ModelFileSpec, source: str, overrides: dict[str, Any]) -> Model
             elif isinstance(j, UniversalSpec):
                 args = (point(j.point, w + ".point"), axis(j.axis_i, w + ".axis_i"), axis(j.axis_j, w + ".axis_j"))
                 cls = Universal
+            elif isinstance(j, DistanceSpec):
+                pi, pj = point(j.point_i, w + ".point_i"), point(j.point_j, w + ".point_j")
+                length = None if j.length is None else val.num(j.length, w + ".length")
+                if bi is not None and bj is not None and val.count() == n0:
+                    joints[n] = Distance(bi, pi, bj, pj, length=length, name=n)
+                continue
             elif isinstance(j, DrivingSpec):
                 args = (point(j.point, w + ".point"), axis(j.axis, w + ".axis"),
                         val.motion(j.motion, w + ".motion", spec.inputs))
