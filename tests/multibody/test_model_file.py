@@ -457,6 +457,104 @@ def test_every_joint_and_element_as_data(tmp_path):
         np.testing.assert_array_equal(r1.position(b), r2.position(b))
 
 
+GEAR_TRAIN = """
+name = "gear_train"
+[parameters]
+teeth = 12
+radius = 0.06
+[bodies.pinion]
+mass = 1.0
+principal_moments = [0.01, 0.01, 0.02]
+[bodies.wheel]
+mass = 2.0
+principal_moments = [0.05, 0.05, 0.08]
+position = [0.3, 0.0, 0.0]
+[bodies.rack]
+mass = 0.5
+principal_moments = [0.01, 0.01, 0.01]
+position = [0.0, "-radius", 0.0]
+[bodies.bob]
+mass = 0.3
+principal_moments = [1e-3, 2e-3, 3e-3]
+position = [1.0, 0.0, -0.5]
+[joints.pinion_shaft]
+type = "revolute"
+body_i = "ground"
+body_j = "pinion"
+point = [0.0, 0.0, 0.0]
+axis = [0.0, 0.0, 1.0]
+[joints.wheel_shaft]
+type = "revolute"
+body_i = "ground"
+body_j = "wheel"
+point = [0.3, 0.0, 0.0]
+axis = [0.0, 0.0, 1.0]
+[joints.mesh]
+type = "gear"
+joint_a = "pinion_shaft"
+joint_b = "wheel_shaft"
+teeth_a = "teeth"
+teeth_b = "teeth * 2.5"
+[joints.guide]
+type = "prismatic"
+body_i = "ground"
+body_j = "rack"
+point = [0.0, "-radius", 0.0]
+axis = [1.0, 0.0, 0.0]
+[joints.drive]
+type = "rack_pinion"
+pinion = "pinion_shaft"
+rack = "guide"
+radius = "radius"
+[joints.rod]
+type = "distance"
+body_i = "ground"
+point_i = [1.0, 0.0, 0.0]
+body_j = "bob"
+point_j = [1.0, 0.0, -0.5]
+[elements.motor]
+type = "applied_load"
+body = "pinion"
+point = [0.0, 0.0, 0.0]
+torque = [0.0, 0.0, 2.0]
+"""
+
+
+def _gear_train_in_python() -> mb.Model:
+    m = mb.Model(gravity=(0, 0, -9.81), name="gear_train")
+    pinion = m.add_body("pinion", 1.0, np.diag([0.01, 0.01, 0.02]))
+    wheel = m.add_body("wheel", 2.0, np.diag([0.05, 0.05, 0.08]), (0.3, 0, 0))
+    rack = m.add_body("rack", 0.5, 0.01 * np.eye(3), (0, -0.06, 0))
+    bob = m.add_body("bob", 0.3, np.diag([1e-3, 2e-3, 3e-3]), (1.0, 0, -0.5))
+    a = m.add_joint(mb.Revolute(m.ground, pinion, (0, 0, 0), (0, 0, 1.0), name="pinion_shaft"))
+    b = m.add_joint(mb.Revolute(m.ground, wheel, (0.3, 0, 0), (0, 0, 1.0), name="wheel_shaft"))
+    m.add_joint(mb.Gear(a, b, 12, 30, name="mesh"))
+    guide = m.add_joint(mb.Prismatic(m.ground, rack, (0, -0.06, 0), (1.0, 0, 0), name="guide"))
+    m.add_joint(mb.RackPinion(a, guide, 0.06, name="drive"))
+    m.add_joint(mb.Distance(m.ground, (1.0, 0, 0), bob, (1.0, 0, -0.5), name="rod"))
+    m.add_force(mb.AppliedLoad(pinion, (0, 0, 0), torque=(0, 0, 2.0), name="motor"))
+    return m
+
+
+def test_gears_racks_and_distances_as_data_run_compiled(tmp_path):
+    """The three coupling joints in a mechanism the compiled kernel runs (the every-type model
+    falls back to numpy for its joint friction): same model, same compiled run, bit for bit."""
+    f = _load_text(tmp_path, GEAR_TRAIN)
+    py = _gear_train_in_python()
+    assert_same_model(f.model, py)
+    mesh = next(j for j in f.model.joints if j.name == "mesh")
+    assert (mesh.teeth_a, mesh.teeth_b, mesh.internal) == (12, 30, False) and type(mesh.teeth_b) is int
+    text = mb.dump_model(f.model)
+    assert 'teeth_b = 30\n' in text and "length = 0.5\n" in text
+    assert_same_model(_load_text(tmp_path, text, name="dumped.toml").model, py)
+    r1, r2 = (mb.simulate(m, t_end=0.2, dt=1e-3, method="rk4-numba") for m in (f.model, py))
+    assert r1.stats["kernel"] == r2.stats["kernel"] == "numba"
+    x = r1.position("rack")[:, 0]
+    assert x[-1] > 1e-3  # the motor turned the pinion, which pushed the rack
+    for b in ("pinion", "wheel", "rack", "bob"):
+        np.testing.assert_array_equal(r1.position(b), r2.position(b), err_msg=b)
+        np.testing.assert_array_equal(r1.orientation(b), r2.orientation(b), err_msg=b)
+
 # -- bad files ------------------------------------------------------------------------------
 QC = model_file("quarter_car").read_text(encoding="utf-8")
 
@@ -590,6 +688,44 @@ def test_laws_motions_and_references_carry_the_place(tmp_path):
     probs = _problems(tmp_path, EVERYTHING.replace('axis = "pivot.y"', 'axis = [0.0, 0.0, 0.0]'))
     assert len(probs) == 1 and "`joints.hinge`: `axis` of joint 'hinge' must be" in probs[0], probs
 
+
+def test_coupling_joints_carry_the_place(tmp_path):
+    """Gears, racks and distances: every problem at once with its key; a joint named before
+    it is listed, or of the wrong type, or a non-integer number of teeth, is refused."""
+    text = (GEAR_TRAIN.replace('joint_b = "wheel_shaft"', 'joint_b = "guide"')
+            .replace('teeth_a = "teeth"', 'teeth_a = "teeth / 5"')
+            .replace('rack = "guide"', 'rack = "wheel_shaft"')
+            .replace('point_j = [1.0, 0.0, -0.5]', 'point_j = [1.0, 0.0, 0.0]'))
+    probs = _problems(tmp_path, text)
+    expected = [
+        "`joints.mesh.joint_b`: joint 'guide' is not a joint listed before this gear (it is listed after it: move "
+        "it above); the joints before it: ['pinion_shaft', 'wheel_shaft']",
+        "`joints.mesh.teeth_a`: a number of teeth must be a whole number >= 1, got 2.4 (from 'teeth / 5')",
+        "`joints.drive.rack`: joint 'wheel_shaft' is a 'revolute' joint; this key of a rack and pinion names a "
+        "'prismatic' joint",
+        "`joints.rod`: joint 'rod': `point_i` and `point_j` coincide",
+    ]
+    for e in expected:
+        assert any(e in p for p in probs), (e, probs)
+    assert len(probs) == len(expected), probs
+    probs = _problems(tmp_path, GEAR_TRAIN.replace('joint_a = "pinion_shaft"', 'joint_a = "pinion_shft"')
+                      .replace('teeth_b = "teeth * 2.5"', 'teeth_b = 30\ninternal = "yes"'))
+    assert len(probs) == 1 and "`joints.mesh.internal`: Input should be a valid boolean" in probs[0], probs
+    probs = _problems(tmp_path, GEAR_TRAIN.replace('joint_a = "pinion_shaft"', 'joint_a = "pinion_shft"')
+                      .replace('radius = "radius"', 'radius = "-radius"')
+                      .replace('point_j = [1.0, 0.0, -0.5]', 'point_j = [1.0, 0.0, -0.5]\nlength = "radius * 0"'))
+    expected = [
+        "`joints.mesh.joint_a`: joint 'pinion_shft' is not a joint listed before this gear; the joints before it: "
+        "['pinion_shaft', 'wheel_shaft']",
+        "`joints.drive`: `radius` of joint 'drive' must be",
+        "`joints.rod`: `length` of joint 'rod' must be > 0 m, got 0.0",
+    ]
+    for e in expected:
+        assert any(e in p for p in probs), (e, probs)
+    assert len(probs) == len(expected), probs
+    # a refused shaft is reported once, at the shaft: its gear and rack add nothing
+    probs = _problems(tmp_path, GEAR_TRAIN.replace("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 0.0]", 1))
+    assert len(probs) == 1 and "`joints.pinion_shaft`: `axis` of joint 'pinion_shaft' must be" in probs[0], probs
 
 # -- the inverse: dump_model ------------------------------------------------------------------
 def test_dump_model_round_trips_bit_for_bit(tmp_path):
