@@ -549,8 +549,10 @@ def test_gears_racks_and_distances_as_data_run_compiled(tmp_path):
     assert_same_model(_load_text(tmp_path, text, name="dumped.toml").model, py)
     r1, r2 = (mb.simulate(m, t_end=0.2, dt=1e-3, method="rk4-numba") for m in (f.model, py))
     assert r1.stats["kernel"] == r2.stats["kernel"] == "numba"
-    x = r1.position("rack")[:, 0]
-    assert x[-1] > 1e-3  # the motor turned the pinion, which pushed the rack
+    # the motor's 2 N m accelerates the pinion, the wheel (reflected by (12/30)^2) and the rack
+    # (reflected by radius^2) uniformly: x = radius alpha t^2 / 2, the file's ratio and radius
+    alpha = 2.0 / (0.02 + 0.08 * (12 / 30) ** 2 + 0.5 * 0.06**2)
+    np.testing.assert_allclose(r1.position("rack")[:, 0], 0.06 * alpha * r1.t**2 / 2, rtol=1e-6, atol=1e-12)
     for b in ("pinion", "wheel", "rack", "bob"):
         np.testing.assert_array_equal(r1.position(b), r2.position(b), err_msg=b)
         np.testing.assert_array_equal(r1.orientation(b), r2.orientation(b), err_msg=b)
