@@ -165,6 +165,14 @@ def test_rack_and_pinion_reflected_mass():
     np.testing.assert_allclose(F[1:, 2], MR * (G + RHO * alpha), rtol=1e-7)
 
 
+@pytest.mark.parametrize("radius", [-0.05, 0.0, float("nan"), "0.05", True])
+def test_rack_refuses_a_radius_that_is_not_a_positive_number(radius):
+    m = _rack(tau=0.0)
+    jp, jr = (j for j in m.joints if j.name in ("jp", "jr"))
+    with pytest.raises(InputError, match=r"`radius` of joint 'bad' must be a finite number > 0 m"):
+        mb.RackPinion(jp, jr, radius, name="bad")
+
+
 def test_rack_equilibrium_and_linearisation():
     """With a coil spring k on the pinion: equilibrium k theta = -m g rho, and the one mode
     omega^2 = k / (J_p + m rho^2) (the rows in static_equilibrium and linearize)."""

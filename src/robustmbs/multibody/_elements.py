@@ -810,9 +810,12 @@ class RackPinion(Joint):
         body_r = _grounded("rack", label, rack)
         super().__init__(body_p, body_r, name or f"rack_{pinion.name}_{rack.name}")
         self.pinion, self.rack = pinion, rack
-        self.radius = check_nonnegative(f"radius` of joint '{self.name}' `", radius, "m")
-        if self.radius <= 0:
-            raise InputError(f"`radius` of joint '{self.name}' must be > 0 m, got {radius!r}")
+        r = float(radius) if isinstance(radius, (int, float, np.floating, np.integer)) and \
+            not isinstance(radius, bool) else float("nan")
+        if not (np.isfinite(r) and r > 0):
+            raise InputError(f"`radius` of joint '{self.name}' must be a finite number > 0 m (the pinion's "
+                             f"pitch radius), got {radius!r}")
+        self.radius = r
         self.point = pinion.point.copy()
         self.axis = pinion.axis.copy()
 
