@@ -44,6 +44,7 @@ from robustmbs.stochastic._estimators import (
     covariance_estimate,
     mean_estimate,
     pdf_estimate,
+    precision_reached,
     quantile_estimate,
     relative_stderr,
     variance_estimate,
@@ -249,27 +250,55 @@ class StoppingRule:
         Stop once the relative standard error of the mean of output ``on``,
         ``stderr / |mean|``, is at most this (> 0) for every component.
     on : str, optional
-        The output the target applies to; required with ``target_rel_stderr``.
+        The output a target applies to; required with ``target_rel_stderr`` or
+        ``target_rel_half_width``, refused without either.
     time_budget_s : float, optional
         Stop once this many seconds (> 0) have passed since the run started.
     min_samples : int, optional
-        Successful samples needed before the target is tested (>= 2), so that a lucky
+        Successful samples needed before a target is tested (>= 2), so that a lucky
         first block does not end a run: the standard error itself is uncertain for small
         ``n``.
+    target_rel_half_width : float, optional
+        Stop once the interval of ``estimator(samples)`` has a relative half-width
+        ``(ci_high - ci_low) / (2 |value|)`` at most this (> 0) for every component (see
+        :func:`~robustmbs.stochastic.precision_reached`); ``samples`` are the successful
+        samples of output ``on`` taken so far, in index order, shape (n_ok, ...) (the
+        output's unit). Exclusive with ``target_rel_stderr``: give one target.
+    estimator : callable, optional
+        ``estimator(samples) -> Estimate`` (or any object with ``value``, ``ci_low`` and
+        ``ci_high``, floats or arrays of one shape), used with ``target_rel_half_width``
+        only; default :func:`~robustmbs.stochastic.mean_estimate`. For example
+        :func:`~robustmbs.stochastic.variance_estimate`, or a robust cost
+        ``lambda G: robust_cost(G, target)`` (the rule only calls it: the design layer
+        is not imported here). It must not change ``samples``. An estimator that raises
+        stops the run with an InputError naming it and the error.
 
     Notes
     -----
     The rules are tested after each block, with the blocks taken in index order whatever
     order they finish in, so the result is the one of the first ``k`` blocks for the first
     ``k`` that meets a rule: it depends only on the number of blocks taken (with a time
-    budget that number depends on the machine, nothing else does). The relative standard
-    error is ``s / (sqrt(n) |mean|)`` over the successful samples taken, 0 where the
-    samples are all equal to 0 and inf for a zero mean.
+    budget that number depends on the machine, nothing else does); a resumed run stops at
+    the same ``k``. The relative standard error is ``s / (sqrt(n) |mean|)`` over the
+    successful samples taken, 0 where the samples are all equal to 0 and inf for a zero
+    mean; it is kept as running moments, in memory independent of ``n``.
+
+    ``target_rel_half_width`` calls the estimator on all the samples of ``on`` so far
+    after each block (its cost grows with ``n``, once per block), and keeps a copy of the
+    successful samples of ``on`` (``n_ok x`` the output's size ``x 8`` bytes) for the
+    whole run, also when the outputs stream to a store (``keep_in_memory=False``); the
+    other rules keep nothing of the samples. An interval that is undefined (NaN) never
+    meets the target. Testing after every block makes a too-wide final interval somewhat
+    more likely than one fixed-size run's; ``min_samples`` keeps the effect small.
 
     Examples
     --------
     >>> StoppingRule(target_rel_stderr=0.01, on="G1", max_samples=5000).min_samples
     30
+    >>> from robustmbs.stochastic import variance_estimate
+    >>> rule = StoppingRule(target_rel_half_width=0.1, on="G1", estimator=variance_estimate)
+    >>> rule.target_rel_half_width, rule.estimator is variance_estimate
+    (0.1, True)
     """
 
     max_samples: int | None = None
@@ -277,19 +306,59 @@ class StoppingRule:
     on: str | None = None
     time_budget_s: float | None = None
     min_samples: int = 30
+    target_rel_half_width: float | None = None
+    estimator: Callable[[FloatArray], Any] | None = None
 
     def __post_init__(self) -> None:
         if self.max_samples is not None:
             check_count("max_samples", self.max_samples)
+        if self.target_rel_stderr is not None and self.target_rel_half_width is not None:
+            # Both at once would leave open whether one or both must hold: one target, one meaning.
+            raise InputError(
+                f"give one of `target_rel_stderr` and `target_rel_half_width`, got both "
+                f"(target_rel_stderr={self.target_rel_stderr!r}, "
+                f"target_rel_half_width={self.target_rel_half_width!r})"
+            )
         if self.target_rel_stderr is not None:
             check_positive("target_rel_stderr", self.target_rel_stderr)
             if not isinstance(self.on, str):
                 raise InputError(f"`on` must name the output that `target_rel_stderr` applies to, got {self.on!r}")
+        elif self.target_rel_half_width is not None:
+            check_positive("target_rel_half_width", self.target_rel_half_width)
+            if not isinstance(self.on, str):
+                raise InputError(
+                    f"`on` must name the output that `target_rel_half_width` applies to, got {self.on!r}"
+                )
         elif self.on is not None:
-            raise InputError(f"`on` is used only with `target_rel_stderr`, got on={self.on!r} and no target")
+            raise InputError(
+                f"`on` is used only with `target_rel_stderr` or `target_rel_half_width`, got "
+                f"on={self.on!r} and no target"
+            )
+        if self.estimator is not None:
+            if not callable(self.estimator):
+                raise InputError(
+                    f"`estimator` must be a callable estimator(samples) returning an Estimate, "
+                    f"got {self.estimator!r}"
+                )
+            if self.target_rel_half_width is None:
+                raise InputError(
+                    f"`estimator` is used only with `target_rel_half_width`, got "
+                    f"estimator={_name(self.estimator)} and no target_rel_half_width"
+                )
         if self.time_budget_s is not None:
             check_positive("time_budget_s", self.time_budget_s, "s")
         check_count("min_samples", self.min_samples, 2)
+
+    @property
+    def has_target(self) -> bool:
+        """Whether a precision target is set (``converged`` is then reported)."""
+        return self.target_rel_stderr is not None or self.target_rel_half_width is not None
+
+
+def _name(fn: Any) -> str:
+    """A callable's name for a message: its qualified name, else its repr."""
+    qual = getattr(fn, "__qualname__", None)
+    return qual if isinstance(qual, str) else repr(fn)
 
 
 @dataclass(frozen=True)
@@ -389,11 +458,19 @@ class _Piece:
 
 
 class _Accumulator:
-    """Blocks in index order: the running moments of the stopping output, and the result."""
+    """Blocks in index order: the running moments of the stopping output, and the result.
+
+    ``keep_samples``: also keep a copy of the successful samples of ``on`` (a
+    ``target_rel_half_width`` rule's estimator needs them all), none otherwise.
+    """
 
     def __init__(self, on: str | None, dims: Mapping[str, tuple[str, ...]] | None = None,
-                 units: Mapping[str, str] | None = None) -> None:
+                 units: Mapping[str, str] | None = None, *, keep_samples: bool = False) -> None:
         self.on = on
+        self._keep_samples = keep_samples
+        self._kept: list[FloatArray] = []
+        # (number of samples, verdict) of the last width test: the end of the run asks again
+        self._verdict: tuple[int, bool] | None = None
         self.pieces: list[_Piece] = []
         self.shapes: dict[str, tuple[int, ...]] | None = None
         # the run's declarations; names a stored block carries fill in the undeclared outputs
@@ -427,7 +504,10 @@ class _Accumulator:
                 self.units.setdefault(name, u)
         self.pieces.append(p)
         if self.on is not None and self.on in p.outputs:
-            self._merge(p.outputs[self.on][p.status == 0])
+            ok = p.outputs[self.on][p.status == 0]
+            self._merge(ok)
+            if self._keep_samples and ok.shape[0]:
+                self._kept.append(ok)
 
     def _merge(self, x: FloatArray) -> None:
         # Chan et al.'s pairwise update: exact for any block sizes, no cancellation.
@@ -447,11 +527,42 @@ class _Accumulator:
         self._n = n
 
     def target_met(self, rule: StoppingRule) -> bool:
+        if rule.target_rel_half_width is not None:
+            return self._width_met(rule)
         if rule.target_rel_stderr is None or self._n < max(2, rule.min_samples):
             return False
         assert self._mean is not None and self._m2 is not None
         se = np.sqrt(self._m2 / (self._n - 1) / self._n)
         return bool(np.all(relative_stderr(se, self._mean) <= rule.target_rel_stderr))
+
+    def _width_met(self, rule: StoppingRule) -> bool:
+        """Whether the rule's estimator on the samples so far has a narrow enough interval."""
+        assert rule.target_rel_half_width is not None and self._keep_samples
+        if self._n < max(2, rule.min_samples):
+            return False
+        if self._verdict is not None and self._verdict[0] == self._n:
+            return self._verdict[1]
+        if len(self._kept) > 1:
+            self._kept = [np.concatenate(self._kept)]
+        # Read-only: the samples are the run's own, an estimator must not change them.
+        x = self._kept[0].view()
+        x.flags.writeable = False
+        fn = mean_estimate if rule.estimator is None else rule.estimator
+        where = f"the {self._n} successful samples of output {self.on!r} (shape {x.shape})"
+        try:
+            est = fn(x)
+        except Exception as exc:
+            text = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+            raise InputError(f"`stop.estimator` {_name(fn)} raised {text} on {where}") from exc
+        try:
+            met = precision_reached(est, rule.target_rel_half_width)
+        except (InputError, TypeError, ValueError) as exc:
+            raise InputError(
+                f"`stop.estimator` {_name(fn)} must return an Estimate (value, ci_low and ci_high "
+                f"of one shape), got {type(est).__name__} on {where}: {exc}"
+            ) from exc
+        self._verdict = (self._n, met)
+        return met
 
     def arrays(self) -> tuple[IntArray, np.ndarray, tuple[str, ...]]:
         indices = np.concatenate([np.arange(p.start, p.stop, dtype=np.int64) for p in self.pieces])
@@ -527,7 +638,8 @@ class MonteCarloResult:
         "completed" (all ``n_samples``), "max_samples", "target", "time_budget", or "loaded"
         (:func:`load_monte_carlo`).
     converged : bool or None
-        Whether the stopping rule's ``target_rel_stderr`` was met (None: no target).
+        Whether the stopping rule's target (``target_rel_stderr`` or
+        ``target_rel_half_width``) was met by the samples taken (None: no target).
     store : pathlib.Path or None
         The results store.
     n_loaded : int
@@ -709,8 +821,8 @@ def run_monte_carlo(
         is identical, bitwise, to an uninterrupted run (with a stopping rule, to the one of
         the same blocks). With ``resume=False`` a store holding blocks is refused.
     stop : StoppingRule, optional
-        Sample budget, target relative standard error, time budget (default: none; all
-        ``n_samples``).
+        Sample budget, target relative standard error of a mean or relative half-width of
+        any estimator's interval, time budget (default: none; all ``n_samples``).
     progress : Progress, optional
         Told the samples planned and done (default: :class:`NullProgress`).
     metadata : dict, optional
@@ -722,7 +834,8 @@ def run_monte_carlo(
         another value of it is refused.
     keep_in_memory : bool, optional
         False (needs a ``store``): outputs are not kept as they come, only what the stopping
-        rule needs; the result's ``outputs`` opens the store's files lazily (dask), so a run
+        rule needs (the output ``on``, and with ``target_rel_half_width`` a copy of its
+        successful samples); the result's ``outputs`` opens the store's files lazily (dask), so a run
         of any size fits in memory.
     dims : dict of str to sequence of str, optional
         The names of an output's axes after ``sample`` (``{"G": ("design", "component")}``),
@@ -806,7 +919,7 @@ def run_monte_carlo(
     ex: Any = make_executor(executor or "process") if owned else executor
     # Outputs held until the end: all, or (streaming to the store) only the stopping rule's.
     keep = None if keep_in_memory else [rule.on] if rule.on else []
-    acc = _Accumulator(rule.on, dims_d, units_d)
+    acc = _Accumulator(rule.on, dims_d, units_d, keep_samples=rule.target_rel_half_width is not None)
     paths: dict[tuple[int, int], Path] = {}
     todo = (SampleBlock(np.arange(s, e, dtype=np.int64), seed) for s, e, f in plan if f is None)
     reason = "completed" if n_plan == n_samples else "max_samples"
@@ -878,7 +991,7 @@ def run_monte_carlo(
         outputs=outputs,
         metadata=json.loads(meta),
         stop_reason=reason,
-        converged=None if rule.target_rel_stderr is None else acc.target_met(rule),
+        converged=acc.target_met(rule) if rule.has_target else None,
         store=None if bstore is None else bstore.path,
         n_loaded=sum(p.stop - p.start for p in acc.pieces if (p.start, p.stop) in stored),
         elapsed_s=time.monotonic() - t0,
