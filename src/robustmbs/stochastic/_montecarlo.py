@@ -287,7 +287,8 @@ class StoppingRule:
     after each block (its cost grows with ``n``, once per block), and keeps a copy of the
     successful samples of ``on`` (``n_ok x`` the output's size ``x 8`` bytes) for the
     whole run, also when the outputs stream to a store (``keep_in_memory=False``); the
-    other rules keep nothing of the samples. An interval that is undefined (NaN) never
+    other rules keep nothing of the samples beyond what the result holds (with a store
+    to stream to, nothing). An interval that is undefined (NaN) never
     meets the target. Testing after every block makes a too-wide final interval somewhat
     more likely than one fixed-size run's; ``min_samples`` keeps the effect small.
 
@@ -462,11 +463,15 @@ class _Accumulator:
 
     ``keep_samples``: also keep a copy of the successful samples of ``on`` (a
     ``target_rel_half_width`` rule's estimator needs them all), none otherwise.
+    ``hold=False`` (the outputs stream to a store): each block's outputs are dropped once
+    the stopping rule has taken what it needs from them.
     """
 
     def __init__(self, on: str | None, dims: Mapping[str, tuple[str, ...]] | None = None,
-                 units: Mapping[str, str] | None = None, *, keep_samples: bool = False) -> None:
+                 units: Mapping[str, str] | None = None, *, keep_samples: bool = False,
+                 hold: bool = True) -> None:
         self.on = on
+        self._hold = hold
         self._keep_samples = keep_samples
         self._kept: list[FloatArray] = []
         # (number of samples, verdict) of the last width test: the end of the run asks again
@@ -508,6 +513,9 @@ class _Accumulator:
             self._merge(ok)
             if self._keep_samples and ok.shape[0]:
                 self._kept.append(ok)
+        if not self._hold:
+            # The piece's own dict (a fresh one per block): the result reads the store instead.
+            p.outputs.clear()
 
     def _merge(self, x: FloatArray) -> None:
         # Chan et al.'s pairwise update: exact for any block sizes, no cancellation.
@@ -917,9 +925,11 @@ def run_monte_carlo(
 
     t0 = time.monotonic()
     ex: Any = make_executor(executor or "process") if owned else executor
-    # Outputs held until the end: all, or (streaming to the store) only the stopping rule's.
+    # Outputs read from each block: all, or (streaming to the store) only the stopping rule's,
+    # which the accumulator drops once it has taken what the rule needs.
     keep = None if keep_in_memory else [rule.on] if rule.on else []
-    acc = _Accumulator(rule.on, dims_d, units_d, keep_samples=rule.target_rel_half_width is not None)
+    acc = _Accumulator(rule.on, dims_d, units_d, keep_samples=rule.target_rel_half_width is not None,
+                       hold=keep_in_memory)
     paths: dict[tuple[int, int], Path] = {}
     todo = (SampleBlock(np.arange(s, e, dtype=np.int64), seed) for s, e, f in plan if f is None)
     reason = "completed" if n_plan == n_samples else "max_samples"
