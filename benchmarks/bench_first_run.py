@@ -12,6 +12,8 @@ with other work; wall times, stage times from summary.json):
 ==============================  =====  ======  =========  ==================================
 run                             load   wall    stages     compile-ahead
 ==============================  =====  ======  =========  ==================================
+first (empty cache), 2d37741    0.6-2  166 s   75 s       87 s (frequency 58 s, time 82 s)
+second (cache warm), 2d37741    0.6-2  75 s    70 s       none
 first (empty cache), 84e2ca6    3-4    204 s   116 s      83 s (frequency 55 s, time 78 s)
 second (cache warm), 84e2ca6    3-4    118 s   113 s      none
 first (empty cache), 43e1fe1    7-10   772 s   276 s      481 s (frequency 349 s, time 450 s)
