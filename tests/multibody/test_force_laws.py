@@ -131,7 +131,10 @@ def test_energy_is_conserved_with_every_conservative_element():
     model = _model(dampers=False, loads=False)
     drift = []
     for dt in (4e-3, 2e-3):
-        res = mb.simulate(model, t_end=0.6, dt=dt, energies=True)
+        # the compiled path (its energies are the numpy functions' on the saved states:
+        # tests/multibody/test_compiled_outputs.py), ten times faster than numpy's here
+        res = mb.simulate(model, t_end=0.6, dt=dt, energies=True, method="rk4-numba")
+        assert res.stats["kernel"] == "numba"
         E = res.energy("total")
         assert np.ptp(res.energy("elastic")) > 1.0  # the springs work
         drift.append(np.max(np.abs(E - E[0])) / np.ptp(res.energy("kinetic")))
@@ -143,7 +146,8 @@ def test_energy_is_conserved_with_every_conservative_element():
 
 def test_dissipated_energy_is_accounted_for():
     model = _model(dampers=True, loads=False)
-    res = mb.simulate(model, t_end=0.6, dt=1e-3, energies=True)
+    res = mb.simulate(model, t_end=0.6, dt=1e-3, energies=True, method="rk4-numba")
+    assert res.stats["kernel"] == "numba"
     bm = res.bound
     e = np.zeros((1, 0, 3))
     kin = Kinematics(e, np.zeros((1, 0, 3, 3)), e, e, e, e)
