@@ -747,3 +747,12 @@ def test_dump_model_refuses_callables():
     py = _everything_in_python()
     with pytest.raises(InputError, match=r"joint 'crank': its motion .* is a Python function"):
         mb.dump_model(py)
+
+
+def test_an_integer_too_large_for_a_float_is_an_input_error(tmp_path):
+    # tomllib reads integers of any size: float() of 10**400 overflowed to a traceback
+    huge = "1" + "0" * 400
+    probs = _problems(tmp_path, QC.replace("sprung_mass = 300.0", f"sprung_mass = {huge}", 1))
+    assert any("`parameters.sprung_mass`: must be finite (an integer too large for a float)" in p for p in probs), probs
+    probs = _problems(tmp_path, QC.replace("position = [0.0, 0.0, 0.5]", f"position = [0.0, 0.0, {huge}]", 1))
+    assert any("`bodies.sprung.position" in p and "must be finite" in p for p in probs), probs

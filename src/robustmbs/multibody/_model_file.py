@@ -138,9 +138,13 @@ def _number(v: Any) -> float | str:
     if isinstance(v, str):
         _parse(v)
         return v
-    if not math.isfinite(v):
+    try:
+        x = float(v)
+    except OverflowError:  # a TOML integer has no bound in tomllib: 10**400 is no float
+        raise ValueError("must be finite (an integer too large for a float)") from None
+    if not math.isfinite(x):
         raise ValueError("must be finite")
-    return float(v)
+    return x
 
 
 def _vector(v: Any) -> tuple | str:
