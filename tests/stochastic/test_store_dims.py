@@ -90,5 +90,12 @@ def test_bad_declarations_are_input_errors_naming_the_output(tmp_path):
         run(tmp_path / "e", dims={"G": ("design", "component"), "psd": ("design", "freq", "component")})
     with pytest.raises(InputError, match="`units` must be a dict"):
         run(tmp_path / "f", units={"G": 1.0})
+    # a dimension named as an output: xarray made that output a coordinate, the block a damaged file
+    for x, keep in (("g", True), ("h", False)):
+        with pytest.raises(InputError, match=r"dims\['G'\]` names dimension 't', which is the name of an output"):
+            run(tmp_path / x, dims={"G": ("t", "component")}, keep_in_memory=keep)
+    with pytest.raises(InputError, match="dimension 't', which is the name of an output"):
+        run_monte_carlo(evaluate, n_samples=4, seed=5, block_size=4, executor=SerialExecutor(),
+                        dims={"G": ("t", "component")})
     # nothing was written by a refused declaration
-    assert not any((tmp_path / x / "store").exists() and any((tmp_path / x / "store").iterdir()) for x in "acde")
+    assert not any((tmp_path / x / "store").exists() and any((tmp_path / x / "store").iterdir()) for x in "acdegh")

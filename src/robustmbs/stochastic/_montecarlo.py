@@ -607,6 +607,11 @@ def _check_declared(declared: Mapping[str, tuple[str, ...]], shapes: Mapping[str
                             f"after the sample axis (its shape is (n{''.join(f', {k}' for k in shape)}))")
             continue
         for dim, k in zip(d, shape, strict=True):
+            if dim in shapes:
+                # xarray would make that output a coordinate of the dimension (no longer an output),
+                # and a block file of it would not read back as written
+                problems.append(f"`dims[{name!r}]` names dimension {dim!r}, which is the name of an output: "
+                                f"a dimension and an output must not share a name")
             if dim in length and length[dim][0] != k:
                 problems.append(f"dimension {dim!r} has length {k} in output {name!r} and {length[dim][0]} in "
                                 f"{length[dim][1]!r}: a shared name must have one length")
