@@ -63,6 +63,13 @@ def test_bad_replicated_designs_are_refused():
     assert make_sampler("sobol", 64, 4) == ReplicatedSampler("sobol", 16, 4)
 
 
+def test_estimators_refuse_non_numbers_with_an_input_error():
+    # np.asarray(["a"], float) raised a bare ValueError
+    for fn in (replicate_mean, replicate_variance):
+        with pytest.raises(InputError, match="`y` must be an array of real numbers"):
+            fn(["a", "b"], [0, 1])
+
+
 def test_replicate_mean_is_the_qmc_quad_pattern_exactly():
     rng = np.random.default_rng(0)
     y = rng.normal(size=(40, 3))

@@ -27,7 +27,10 @@ __all__ = ["replicate_mean", "replicate_variance"]
 
 
 def _check(y: ArrayLike, replicate: ArrayLike, confidence: Any) -> tuple[FloatArray, np.ndarray, float]:
-    a = np.asarray(y, dtype=float)
+    try:
+        a = np.asarray(y, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InputError(f"`y` must be an array of real numbers, got {type(y).__name__}: {err}") from None
     r = np.asarray(replicate)
     if a.ndim < 1 or r.ndim != 1 or r.shape[0] != a.shape[0]:
         raise InputError(f"`replicate` must be a 1-D array of one label per row of `y` ({a.shape[:1]} rows), "
