@@ -61,6 +61,9 @@ def test_bad_replicated_designs_are_refused():
     with pytest.raises(InputError, match="applies to 'lhs' and 'sobol' only"):
         make_sampler("mc", 30, 3)
     assert make_sampler("sobol", 64, 4) == ReplicatedSampler("sobol", 16, 4)
+    # one replicate: said as such (12 is a multiple of 1; the message said it must be one)
+    with pytest.raises(InputError, match=r"`replicates` must be >= 2 .*got 1"):
+        make_sampler("lhs", 12, 1)
 
 
 def test_estimators_refuse_non_numbers_with_an_input_error():

@@ -443,6 +443,8 @@ def make_sampler(name: str, n_samples: int, replicates: int | None = None) -> Sa
         raise InputError(f"`replicates` must be given for sampler {name!r}")
     n = check_seed("n_samples", n_samples)
     r = check_seed("replicates", replicates)
-    if r < 2 or n % r:
-        raise InputError(f"`n_samples` = {n} must be a multiple of `replicates` = {r} (>= 2)")
+    if r < 2:
+        raise InputError(f"`replicates` must be >= 2 (an error estimate needs two replicates), got {r}")
+    if n % r:
+        raise InputError(f"`n_samples` = {n} must be a multiple of `replicates` = {r}")
     return ReplicatedSampler(name, n // r, r)
