@@ -55,8 +55,10 @@ def test_distance_refuses_coincident_points_and_zero_length():
     b = m.add_body("b", 1.0, np.eye(3), (1, 0, 0))
     with pytest.raises(InputError, match="coincide"):
         mb.Distance(m.ground, (1, 0, 0), b, (1, 0, 0), name="d")
-    with pytest.raises(InputError, match="`length` of joint 'd' must be > 0"):
-        mb.Distance(m.ground, (0, 0, 0), b, (1, 0, 0), length=0.0, name="d")
+    for length in (0.0, -1.0, float("inf"), "1.0", True):  # -1 said '>= 0', '1.0' was taken
+        with pytest.raises(InputError, match="`length` of joint 'd' must be a finite number > 0 m"):
+            mb.Distance(m.ground, (0, 0, 0), b, (1, 0, 0), length=length, name="d")
+    assert mb.Distance(m.ground, (0, 0, 0), b, (1, 0, 0), length=np.float32(0.5), name="d").length == 0.5
 
 
 # --- gears -------------------------------------------------------------------------------

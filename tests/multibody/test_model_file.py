@@ -720,7 +720,7 @@ def test_coupling_joints_carry_the_place(tmp_path):
         "`joints.mesh.joint_a`: joint 'pinion_shft' is not a joint listed before this gear; the joints before it: "
         "['pinion_shaft', 'wheel_shaft']",
         "`joints.drive`: `radius` of joint 'drive' must be",
-        "`joints.rod`: `length` of joint 'rod' must be > 0 m, got 0.0",
+        "`joints.rod`: `length` of joint 'rod' must be a finite number > 0 m, got 0.0",
     ]
     for e in expected:
         assert any(e in p for p in probs), (e, probs)

@@ -672,9 +672,13 @@ class Distance(Joint):
         if length is None:
             self.length = l0
         else:
-            self.length = check_nonnegative(f"length` of joint '{self.name}' `", length, "m")
-            if self.length < 1e-9:
-                raise InputError(f"`length` of joint '{self.name}' must be > 0 m, got {length!r}")
+            # one rule, one message (as RackPinion's radius): a negative length said '>= 0'
+            # and a string was taken
+            x = float(length) if isinstance(length, (int, float, np.floating, np.integer)) and \
+                not isinstance(length, bool) else float("nan")
+            if not (np.isfinite(x) and x >= 1e-9):
+                raise InputError(f"`length` of joint '{self.name}' must be a finite number > 0 m, got {length!r}")
+            self.length = x
 
 
 def _grounded_revolute(what: str, name: str, joint) -> Body:
