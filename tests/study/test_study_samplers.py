@@ -59,6 +59,9 @@ def test_a_sobol_table_from_its_replicates_and_the_time_path_unchanged(tmp_path)
     s = qmc.summary
     assert s["budget"]["sampler"] == "sobol" and s["budget"]["replicates"] == 4
     assert s["init"]["sampler"] == "sobol" and s["init"]["replicates"] == 4 and s["init"]["n_per_replicate"] == 8
+    # the design's linearisations have a store of their own, named by the design's sizes (a
+    # budget change is another store, not a refused resume)
+    assert [p.name for p in (tmp_path / "sobol" / "samples").glob("linear_level*_*")] == ["linear_level1_sobol4x8"]
     assert mc.summary["init"]["sampler"] == "mc"
     case = _case("sobol", 4)
     sampler = ReplicatedSampler("sobol", 8, 4)

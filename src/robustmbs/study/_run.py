@@ -288,7 +288,8 @@ class CaseSession:
 
     def sampler_bank(self, level: float, sampler: ReplicatedSampler) -> CaseBank:
         """The samples ``0 .. sampler.n_total - 1`` of ``sampler`` at ``level``, linearised as
-        :meth:`bank` does, in their own store (``samples_dir/linear_level<level>_<sampler>``)."""
+        :meth:`bank` does, in their own store (``samples_dir/linear_level<level>_<kind><R>x<n>``: a design of other
+        sizes is another store, so a budget change stays resumable)."""
         lv, case = float(level), self.case
         key = (lv, json.dumps(sampler.hyperparameters(), sort_keys=True))
         if key not in self._sampler_banks:
@@ -298,7 +299,8 @@ class CaseSession:
             res = run_monte_carlo(
                 CaseLinearisation(case.config, base, lv, d_ref, sampler), n_samples=n, seed=case.config.seed,
                 block_size=self.block_size(n), executor=self.executor,
-                store=None if self.samples_dir is None else self.samples_dir / f"linear_level{lv:g}_{sampler.kind}",
+                store=None if self.samples_dir is None else self.samples_dir
+                / f"linear_level{lv:g}_{sampler.kind}{sampler.replicates}x{sampler.n_per_replicate}",
                 resume=True, progress=self.progress,
                 metadata={**self.common_meta, "stage": "linearisation", "level": lv, "d_ref": list(d_ref),
                           "sampler": sampler.hyperparameters()},
