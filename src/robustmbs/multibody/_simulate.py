@@ -185,7 +185,9 @@ class SimulationResult:
 
         ``kinetic``, ``gravitational``, ``elastic`` (every element that stores energy:
         springs, bushings, the integrals of nonlinear spring laws), ``total`` (their sum),
-        ``dissipated`` (the work of every damper since ``t0``, >= 0), ``input`` (the work
+        ``dissipated`` (the work of every damper since ``t0``, >= 0, plus the work of the
+        rotating frames of Cartesian springs given in a moving body's axes, which has
+        either sign: such a spring is not conservative), ``input`` (the work
         done on the model since ``t0`` by drivers, the massless bodies' prescribed motion,
         applied loads and Python-callable elements: ``BoundModel.input_power``), or
         ``balance``, ``total + dissipated - input - total(t0)``: zero for an exact

@@ -469,7 +469,8 @@ def _model_digest(model: mb.Model, config: CaseConfig, base: Path | None) -> str
     """``sha256:<hex>`` of what the case's model is: its model file (:func:`robustmbs.multibody.
     dump_model`: every body, joint, element and number, whatever file or factory built it), or,
     for a model holding Python callables (which have no text), the bytes of the model file or
-    of the factory's source file. The results store records it, so that ``--resume`` after an
+    of the factory's source file (not of the modules it imports; where no source can be read,
+    the factory's name), with the arguments. The results store records it, so that ``--resume`` after an
     edit of the model file or the factory refuses the old samples instead of mixing them in."""
     try:
         text = mb.dump_model(model).encode("utf-8")
@@ -483,10 +484,12 @@ def _model_digest(model: mb.Model, config: CaseConfig, base: Path | None) -> str
                 path = Path(inspect.getsourcefile(fn) or "")
             except TypeError:  # a built-in or C function: no source to read
                 path = Path("")
+        args = json.dumps(config.model.arguments, sort_keys=True, default=str).encode()
         try:
-            text = path.read_bytes() + json.dumps(config.model.arguments, sort_keys=True, default=str).encode()
-        except OSError:
-            return ""
+            text = path.read_bytes() + args
+        except OSError:  # no source to read: the factory's name and arguments stand for it (an
+            # edit of its code then goes unseen; modules it imports are never hashed)
+            text = config.model.source.encode() + args
     return "sha256:" + hashlib.sha256(text).hexdigest()
 
 
