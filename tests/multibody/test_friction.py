@@ -164,6 +164,22 @@ def test_pendulum_loses_energy_at_the_friction_power():
     assert 5 <= res.bound.friction.stats["max_iterations"] <= 10
 
 
+def test_the_energy_balance_counts_the_friction_work():
+    # E + W_diss - W_in = E(0) with friction's power (mu r N tanh(s / v_reg) s, N from each
+    # RK4 stage's multipliers) in W_diss: the balance closes to RK4's error (the frictionless
+    # sample's, 1e-8 J over this swing), not to the ~0.5 J friction takes
+    mu, r, v_reg = 0.3, 0.05, 1e-2
+    m, _, fr = _pendulum(mu, r, v_reg)
+    asm = m.assemble()
+    params = asm.parameters(2)
+    params.set_element(fr.name, mu=np.array([0.0, mu]))
+    res = mb.simulate(asm, params=params, t_end=1.0, dt=5e-3, energies=True)
+    lost = res.energy("total")[:, 0] - res.energy("total")[:, -1]
+    assert lost[1] > 0.5 and abs(res.energy("dissipated")[0, -1]) < 1e-12
+    assert res.energy("dissipated")[1, -1] == pytest.approx(lost[1], rel=1e-6)
+    assert np.max(np.abs(res.energy("balance"))) < 1e-6 * lost[1]
+
+
 def test_fixed_point_equals_the_applied_torque_it_implies():
     # Oracle: the same pendulum without friction, with the friction torque that the fixed
     # point reports (-mu r N tanh(omega / v_reg) about the axis, N from its multipliers)

@@ -1615,6 +1615,18 @@ class BoundModel:
                     out += law.value(rate[:, k]) * rate[:, k]
         return out
 
+    def friction_power(self, st: State, kin: Kinematics, drive, lam: np.ndarray) -> np.ndarray:
+        """Power dissipated by joint friction [W], (S,), >= 0 (zeros without friction).
+
+        Needs the multipliers ``lam`` of :meth:`accelerations` at this state (the friction
+        force follows the joint's normal reaction), hence apart from :meth:`dissipation`.
+        """
+        if self.friction is None:
+            return np.zeros(self.n_samples)
+        full = self._full(st, kin)
+        _, C, _, _ = self.constraint_terms(drive, *full, kin)
+        return self.friction.power(full, C, lam)
+
     def input_power(self, t: float, st: State, kin: Kinematics, drive, lam: np.ndarray) -> np.ndarray:
         """Power delivered to the model from outside its stored energy [W], (S,).
 
@@ -1648,7 +1660,8 @@ class BoundModel:
 
         Notes
         -----
-        Joint friction (:class:`~robustmbs.multibody.JointFriction`) is not in the balance.
+        Joint friction (:class:`~robustmbs.multibody.JointFriction`) is dissipation, not
+        input: :meth:`friction_power`.
         """
         r, R, v, W = self._full(st, kin)
         S, nd, nb = self.n_samples, self.nd, self.nb

@@ -336,6 +336,17 @@ class FrictionSolver:
         )
         return a.reshape(S, self.n, 6 * nd).transpose(0, 2, 1)
 
+    def power(self, full, C: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """Power the friction elements take out of the motion [W], (S,), >= 0.
+
+        ``sum mu r N tanh(s / v_reg) s`` over the elements: the magnitude that :meth:`solve`
+        applies against the slip times the slip speed ``s``, ``N`` from the multipliers
+        ``lam`` of that solution (the fixed point's normal force).
+        """
+        u, s, _, _ = self.slip(full)
+        mag = self.mu * self.lever * np.tanh(s / self.v_reg) * self._normal(C, lam, u)
+        return np.sum(mag * s, axis=-1)
+
     def solve(self, bm, full, C, A, a_free, lam0) -> tuple[np.ndarray, np.ndarray]:
         """Free accelerations with friction and the multipliers, at the fixed point.
 

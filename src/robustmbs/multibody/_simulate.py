@@ -196,8 +196,8 @@ class SimulationResult:
         The works ride along with the state in the RK4 methods (two more states of the
         same step), so the balance holds to RK4's accuracy, O(h^4); generalized-alpha
         integrates them by the trapezoidal rule over each step, the scipy methods over
-        the output grid (second order in its step). Joint friction's work is in none of
-        them.
+        the output grid (second order in its step). Joint friction's work (the numpy
+        path's) is dissipation, with the normal force of each stage's multipliers.
         """
         if kind == "balance":
             tot = self._get("energy:total")
@@ -410,7 +410,10 @@ def simulate(
 
     def power(t, s, kin, drv, lam):
         """Dissipated and input power [W], (S, 2)."""
-        return np.stack([bm.dissipation(s, kin), bm.input_power(t, s, kin, drv, lam)], -1)
+        diss = bm.dissipation(s, kin)
+        if bm.friction is not None:
+            diss = diss + bm.friction_power(s, kin, drv, lam)
+        return np.stack([diss, bm.input_power(t, s, kin, drv, lam)], -1)
     # joint reactions go to their own table, merged at the end (the compiled path fills it
     # from its saved states)
     reac: dict[str, np.ndarray] = {}
