@@ -156,3 +156,39 @@ def test_an_unreachable_dask_scheduler_is_one_message(tiny, tmp_path):
                               "--scheduler", "tcp://127.0.0.1:9", "--no-compile-ahead"])
     assert res.exit_code == 2, res.output
     assert "could not be reached" in res.output and "Traceback" not in res.output
+
+
+def test_the_bar_says_compiling_while_numba_compiles():
+    # a function numba has never seen compiles (a cache miss fires numba's compile event);
+    # its second call is a dispatch, no event: the bar says "(compiling)" during the first
+    # only, the watch counts one function and some time
+    import numba
+
+    from robustmbs.cli import _CompileWatch, _RichProgress
+
+    class Bar:
+        def __init__(self):
+            self.seen = []
+
+        def add_task(self, description, total):
+            return 0
+
+        def update(self, task, description):
+            self.seen.append(description)
+
+    bar = Bar()
+    progress = _RichProgress(bar)
+    progress.stage("time_domain")
+    progress.start(4)
+
+    @numba.njit
+    def fresh(x):
+        return x * 2.0 + 1.0
+
+    watch = _CompileWatch(progress)
+    with watch.watching():
+        assert fresh(1.0) == 3.0
+        assert fresh(2.0) == 5.0
+    assert bar.seen == ["time domain (compiling)", "time domain"]
+    assert len(watch.names) == 1 and next(iter(watch.names)).endswith("fresh")
+    assert watch.seconds > 0.0

@@ -69,9 +69,16 @@ class _RichProgress:
         self.p = progress
         self.name = "working"
         self.task: Any = None
+        self._compiling = False
 
     def stage(self, name: str) -> None:
         self.name = name.replace("_", " ")
+
+    def compiling(self, on: bool) -> None:
+        """Say on the bar that numba is compiling (a kernel the cache lacks) while it does."""
+        self._compiling = on
+        if self.task is not None:
+            self.p.update(self.task, description=f"{self.name} (compiling)" if on else self.name)
 
     def start(self, total: int) -> None:
         if self.task is not None:
@@ -84,6 +91,60 @@ class _RichProgress:
 
     def finish(self) -> None:
         pass
+
+
+class _CompileWatch:
+    """numba's compile events in this process during a run: the bar says "compiling" while a
+    kernel missing from the cache compiles, and the time is summed (cache loads fire no
+    event). Nested compilations (a kernel's callees) count once, from the outermost."""
+
+    def __init__(self, progress: _RichProgress | None = None):
+        import threading
+
+        self.progress = progress
+        self.seconds = 0.0
+        self.names: set[str] = set()
+        self._depth = 0
+        self._t0 = 0.0
+        self._lock = threading.Lock()
+
+    def on_start(self, event: Any) -> None:
+        import time
+
+        with self._lock:
+            if self._depth == 0:
+                self._t0 = time.perf_counter()
+                if self.progress is not None:
+                    self.progress.compiling(True)
+            self._depth += 1
+            fn = getattr(event.data.get("dispatcher"), "py_func", None)
+            if fn is not None:
+                self.names.add(f"{fn.__module__}.{fn.__qualname__}")
+
+    def on_end(self, event: Any) -> None:
+        import time
+
+        with self._lock:
+            self._depth -= 1
+            if self._depth == 0:
+                self.seconds += time.perf_counter() - self._t0
+                if self.progress is not None:
+                    self.progress.compiling(False)
+
+    def watching(self) -> Any:
+        """A context manager that listens to ``numba:compile`` while it is open."""
+        import numba.core.event as ev
+
+        watch = self
+
+        class _Forward(ev.Listener):  # numba's listener class, imported only when a run starts
+            def on_start(self, event):
+                watch.on_start(event)
+
+            def on_end(self, event):
+                watch.on_end(event)
+
+        return ev.install_listener("numba:compile", _Forward())
 
 
 def _progress() -> Progress:
@@ -196,10 +257,15 @@ def study(
             progress = _RichProgress(p)
             if compile_ahead:
                 _compile_ahead(case, progress)
-            res = run_study(case, out=out, resume=resume, progress=progress, report=report)
+            watch = _CompileWatch(progress)
+            with watch.watching():
+                res = run_study(case, out=out, resume=resume, progress=progress, report=report)
     except (InputError, SimulationError) as err:
         _fail(err)
         return
+    if watch.names:  # kernels the cache lacked, compiled in this process as the stages ran
+        _err.print(f"compiled {len(watch.names)} numba function(s) during the stages in {watch.seconds:.0f} s "
+                   "(later runs load them from the cache)", highlight=False, markup=False)
     s = res.summary
     speed = "" if s["V"] is None else f"V = {s['V']:.3f} m/s, "
     t = Table(title=f"Table 1, {s['name']}: {speed}d_opt ({_d(s['design_names'], s['d_opt'])})")
