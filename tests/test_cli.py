@@ -152,8 +152,10 @@ def test_bad_study_file_lists_every_problem(tmp_path):
 
 
 def test_an_unreachable_dask_scheduler_is_one_message(tiny, tmp_path):
+    # an address no scheduler can answer fails at once; a closed port takes the 10 s connect
+    # timeout, tested where the executor is (tests/stochastic/test_executors.py, 2 s timeout)
     res = runner.invoke(app, ["study", str(tiny), "--out", str(tmp_path / "out"), "--executor", "dask",
-                              "--scheduler", "tcp://127.0.0.1:9", "--no-compile-ahead"])
+                              "--scheduler", "no-such-scheme://x:1", "--no-compile-ahead"])
     assert res.exit_code == 2, res.output
     assert "could not be reached" in res.output and "Traceback" not in res.output
 
