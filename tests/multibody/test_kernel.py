@@ -336,5 +336,5 @@ def test_time_loop_compiled_without_reference_counting():
     for fn in (_kernel._steps, _kernel._accelerations, _kernel._project, _kernel._kinematics,
                _kernel._row, _kernel._forces, _kernel._cterms, _kernel._schur):
         assert fn.targetoptions.get("_nrt") is False, fn.__name__
-    for fn in (_kernel._sample_chunk, _kernel._kin_wk, _kernel._batch_chunk):
+    for fn in (_kernel._kin_wk, _kernel._batch_chunk):
         assert fn.targetoptions.get("_nrt", True) is not False, fn.__name__

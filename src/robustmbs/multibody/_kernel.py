@@ -41,8 +41,7 @@ Structure exploited (what makes it fast)
   with ``_nrt=False`` (``_JIT_LOOP``). With numba's reference counting every array argument,
   tuple element or view bound to a variable costs an atomic increment and decrement; a
   profile (perf) put those at a third of the kernel's time. The arrays are owned by the
-  allocating callers (:func:`_sample_chunk`, :func:`_kin_wk`, :func:`_batch_chunk`) for the
-  whole call.
+  allocating callers (:func:`_kin_wk`, :func:`_batch_chunk`) for the whole call.
 * ``fastmath`` is limited to fused multiply-adds and the sign of zero, which keep NaN and
   infinity tests (the divergence check) valid; the oracle comparisons are unchanged.
 * A sample's result does not depend on its batch: each sample iterates its own position
@@ -113,7 +112,7 @@ _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 #: reference counting (``_nrt=False``): with it, every array argument, tuple element and
 #: view bound to a variable cost an atomic increment and decrement, which measured a third
 #: of the kernel's time. The arrays they index are owned by the allocating callers
-#: (:func:`_sample_chunk`, :func:`_kin_wk`, :func:`_batch_chunk`), alive for the whole call.
+#: (:func:`_kin_wk`, :func:`_batch_chunk`), alive for the whole call.
 #: ``fastmath`` only for fused multiply-adds and the sign of zero: neither changes a NaN or
 #: infinity test (the divergence check relies on them), and round-off stays ~1e-16.
 _JIT_LOOP = {**_JIT, "_nrt": False, "fastmath": {"contract", "nsz"}}
@@ -1215,49 +1214,20 @@ def _kin_table(nb, KN, f, df, ddf, kwk, tab):
     return f.shape[0]
 
 
-@numba.njit(**_JIT)
-def _sample_chunk(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf, tab, kfail,
-                  save_every, saved, pt_b, pt_s, o_r, o_p, o_v, o_w, o_a, o_dw,
-                  o_ppos, o_pvel, o_pacc, o_lam, tol, status, drift, t0, en, o_en):
-    """Advance one sample by ``nc`` steps from step ``step0``; outputs written in place.
-    ``tab`` and ``kfail`` are the massless bodies' motion over the chunk (:func:`_kin_table`).
-    ``en`` (4,): the dissipated and input work [J] so far and the two powers [W] at the
-    current state; ``o_en`` (n_out, 2) their saved work, or (0, 2) when not wanted."""
-    if status[0] != STATUS_OK:
-        return
-    nr = CN[0].shape[0]
-    # work arrays: allocated once per chunk, never inside the time loop
-    rA = np.zeros((nb + 1, 3))
-    RA = np.zeros((nb + 1, 3, 3))
-    for k in range(3):
-        RA[nb, k, k] = 1.0
-    vA = np.zeros((nb + 1, 3))
-    WA = np.zeros((nb + 1, 3))
-    wk = (rA, RA, vA, WA, np.zeros((nb + 1, 3)), np.zeros((nb + 1, 3)),
-          np.zeros((nr, 2, 6)), -np.ones((nr, 2), dtype=np.int64), np.zeros((nr, 2, 6)),
-          np.zeros((nr, nr)), np.zeros(nr), np.zeros(nr), np.zeros(nr), np.zeros(nr),
-          np.zeros((2, 6)), np.zeros((nd, 6)))
-    lam = np.zeros(nr)
-    kp0, kp1, kp2, kp3 = np.zeros((nd, 4)), np.zeros((nd, 4)), np.zeros((nd, 4)), np.zeros((nd, 4))
-    k2, k3, k4 = np.zeros((nd, 6)), np.zeros((nd, 6)), np.zeros((nd, 6))
-    r2, p2, v2, w2 = np.zeros((nd, 3)), np.zeros((nd, 4)), np.zeros((nd, 3)), np.zeros((nd, 3))
-    r3, p3, v3, w3 = np.zeros((nd, 3)), np.zeros((nd, 4)), np.zeros((nd, 3)), np.zeros((nd, 3))
-    r4, p4, v4, w4 = np.zeros((nd, 3)), np.zeros((nd, 4)), np.zeros((nd, 3)), np.zeros((nd, 3))
-    rk = (kp0, kp1, kp2, kp3, k2, k3, k4, r2, p2, v2, w2, r3, p3, v3, w3, r4, p4, v4, w4)
-    _steps(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf, tab, kfail,
-           save_every, saved, pt_b, pt_s, o_r, o_p, o_v, o_w, o_a, o_dw, o_ppos, o_pvel,
-           o_pacc, o_lam, tol, status, drift, t0, wk, lam, rk, en, o_en)
-
-
 @numba.njit(**_JIT_LOOP)
 def _steps(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf, tab, kfail,
            save_every, saved, pt_b, pt_s, o_r, o_p, o_v, o_w, o_a, o_dw, o_ppos, o_pvel,
            o_pacc, o_lam, tol, status, drift, t0, wk, lam, rk, en, o_en):
-    """The time loop of :func:`_sample_chunk`, on its work arrays (no allocation).
+    """Advance one sample by ``nc`` steps from step ``step0``; outputs written in place.
 
-    With ``o_en`` not empty, the dissipated and input work ride along as two more states
-    of the same RK4 step (their powers at each stage, :func:`_powers`), so that
-    ``E(t) + W_diss(t) - W_in(t) = E(0)`` holds to the integrator's accuracy."""
+    The time loop, on the work arrays ``wk``, ``lam`` and ``rk`` that :func:`_batch_chunk`
+    allocates (nothing is allocated here). ``tab`` and ``kfail`` are the massless bodies'
+    motion over the chunk (:func:`_kin_table`). ``en`` (4,): the dissipated and input work
+    [J] so far and the two powers [W] at the current state; ``o_en`` (n_out, 2) their saved
+    work, or (0, 2) when not wanted. With ``o_en`` not empty, the dissipated and input
+    work ride along as two more states of the same RK4 step (their powers at each stage,
+    :func:`_powers`), so that ``E(t) + W_diss(t) - W_in(t) = E(0)`` holds to the
+    integrator's accuracy."""
     works = o_en.shape[0] > 0
     pd2 = pi2 = pd3 = pi3 = 0.0
     tr, tR, tv, tW, ta, tal = tab
@@ -1379,8 +1349,8 @@ def _steps(nd, nb, IN, CN, FE, r, p, v, w, acc, step0, nc, h, f, df, ddf, tab, k
 def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, acc, step0, nc,
                  h, f, df, ddf, save_every, saved, pt_b, pt_s, o_r, o_p, o_v, o_w, o_a, o_dw,
                  o_ppos, o_pvel, o_pacc, o_lam, tol, status, drift, t0, en, o_en):
-    """:func:`_sample_chunk` for the samples of groups ``g0 <= g < g1``; per-sample arrays
-    sliced here.
+    """Advance the samples of groups ``g0 <= g < g1`` by ``nc`` steps (:func:`_steps`);
+    per-sample arrays sliced here, work arrays allocated here once per sample.
 
     Group g holds the samples ``order[gstart[g]:gstart[g + 1]]``, which share their drive
     and their massless bodies' rows (:func:`integrate_rk4` groups them): the bodies' motion
@@ -1389,7 +1359,14 @@ def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, 
 
     Parallelism is by Python threads over disjoint group ranges (the function releases
     the GIL): measured, numba's ``parallel=True`` on this function multiplied its compile
-    time without running faster on two cores."""
+    time without running faster on two cores.
+
+    Compile time: numba links into every compiled function the IR of everything it calls
+    and optimises and compiles the whole again, so each level between this entry point and
+    the equations of motion costs their compile time once more. The work arrays are
+    therefore allocated here, not in a per-sample function between this one and
+    :func:`_steps` (measured by benchmarks/bench_compile.py: that level cost 7 s of the
+    time path's compile)."""
     m, J, Jinv, g = IN
     ctyp, cbi, cbj, cdrv, ca, cb, csi, csj = CN
     ktyp, kbi, kbj, kdrv, kka, kkb, ksi, ksj, kref_r, kref_p = KN
@@ -1410,6 +1387,7 @@ def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, 
     ca_d0, bu_i, bu_j, bu_R0 = ca_d0.copy(), bu_i.copy(), bu_j.copy(), bu_R0.copy()
     saved, pt_b = saved.copy(), pt_b.copy()
     Rrel, dR = np.zeros((3, 3)), np.zeros((3, 3))
+    nr = ctyp.shape[0]
     npt = 2 * nc + 1
     tab = (np.zeros((npt, nk, 3)), np.zeros((npt, nk, 3, 3)), np.zeros((npt, nk, 3)),
            np.zeros((npt, nk, 3)), np.zeros((npt, nk, 3)), np.zeros((npt, nk, 3)))
@@ -1424,6 +1402,8 @@ def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, 
         kfail = _kin_table(nb, KNs, f[s], df[s], ddf[s], _kin_wk(nb, KNs), tab)
         for q in range(gstart[gi], gstart[gi + 1]):
             s = order[q]
+            if status[s] != STATUS_OK:
+                continue
             INs = (m[s], J[s], Jinv[s], g)
             CNs = (ctyp, cbi, cbj, cdrv, ca[s], cb[s], csi[s], csj[s])
             FEs = (sp_i, sp_j, sp_si[s], sp_sj[s], sp_k[s], sp_c[s], sp_l0[s],  # noqa: RUF005
@@ -1432,11 +1412,28 @@ def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, 
                    ld_b, ld_s[s], ld_F, ld_T, ld_fol, ld_col,
                    nl_i, nl_j, nl_si[s], nl_sj[s], nl_l0, nl_L,
                    to_i, to_j, to_a[s], to_b[s], to_c[s], to_th0, to_L) + LW
-            _sample_chunk(nd, nb, INs, CNs, FEs, r[s], p[s], v[s], w[s], acc[s], step0, nc, h,
-                          f[s], df[s], ddf[s], tab, kfail, save_every, saved, pt_b, pt_s[s],
-                          o_r[s], o_p[s], o_v[s], o_w[s], o_a[s], o_dw[s], o_ppos[s],
-                          o_pvel[s], o_pacc[s], o_lam[s], tol, status[s:s + 1], drift[s], t0,
-                          en[s], o_en[s])
+            # work arrays: allocated once per sample and chunk, never inside the time loop
+            rA = np.zeros((nb + 1, 3))
+            RA = np.zeros((nb + 1, 3, 3))
+            for k in range(3):
+                RA[nb, k, k] = 1.0
+            vA = np.zeros((nb + 1, 3))
+            WA = np.zeros((nb + 1, 3))
+            wk = (rA, RA, vA, WA, np.zeros((nb + 1, 3)), np.zeros((nb + 1, 3)),
+                  np.zeros((nr, 2, 6)), -np.ones((nr, 2), dtype=np.int64), np.zeros((nr, 2, 6)),
+                  np.zeros((nr, nr)), np.zeros(nr), np.zeros(nr), np.zeros(nr), np.zeros(nr),
+                  np.zeros((2, 6)), np.zeros((nd, 6)))
+            lam = np.zeros(nr)
+            kp0, kp1, kp2, kp3 = np.zeros((nd, 4)), np.zeros((nd, 4)), np.zeros((nd, 4)), np.zeros((nd, 4))
+            k2, k3, k4 = np.zeros((nd, 6)), np.zeros((nd, 6)), np.zeros((nd, 6))
+            r2, p2, v2, w2 = np.zeros((nd, 3)), np.zeros((nd, 4)), np.zeros((nd, 3)), np.zeros((nd, 3))
+            r3, p3, v3, w3 = np.zeros((nd, 3)), np.zeros((nd, 4)), np.zeros((nd, 3)), np.zeros((nd, 3))
+            r4, p4, v4, w4 = np.zeros((nd, 3)), np.zeros((nd, 4)), np.zeros((nd, 3)), np.zeros((nd, 3))
+            rk = (kp0, kp1, kp2, kp3, k2, k3, k4, r2, p2, v2, w2, r3, p3, v3, w3, r4, p4, v4, w4)
+            _steps(nd, nb, INs, CNs, FEs, r[s], p[s], v[s], w[s], acc[s], step0, nc, h, f[s],
+                   df[s], ddf[s], tab, kfail, save_every, saved, pt_b, pt_s[s], o_r[s], o_p[s],
+                   o_v[s], o_w[s], o_a[s], o_dw[s], o_ppos[s], o_pvel[s], o_pacc[s], o_lam[s],
+                   tol, status[s:s + 1], drift[s], t0, wk, lam, rk, en[s], o_en[s])
 
 
 # ---------------------------------------------------------------------------------------

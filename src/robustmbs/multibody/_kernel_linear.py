@@ -46,7 +46,7 @@ __all__ = ["EquilibriumIteration", "linear_columns"]
 
 def _work(bm: Any, nf: int, npt: int) -> tuple:
     """Work arrays of ``_kernel._fd_batch`` for one thread (C-contiguous float64, int64
-    and bool: the layouts ``_kernel._kin_wk`` and ``_sample_chunk`` allocate, so that the
+    and bool: the layouts ``_kernel._kin_wk`` and ``_batch_chunk`` allocate, so that the
     compiled equations of motion are shared with the RK4 kernel)."""
     nd, nb, nk, nr, nu = bm.nd, bm.nb, bm.nk, bm.n_rows, len(bm.motions)
     RA = np.zeros((nb + 1, 3, 3))
