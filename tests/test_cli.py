@@ -194,3 +194,25 @@ def test_the_bar_says_compiling_while_numba_compiles():
     assert bar.seen == ["time domain (compiling)", "time domain"]
     assert len(watch.names) == 1 and next(iter(watch.names)).endswith("fresh")
     assert watch.seconds > 0.0
+
+
+def test_the_bar_waits_for_the_compile_ahead_before_each_stage_but_not_before_its_own_line(monkeypatch):
+    # the compile-ahead's wait is the progress object's before_stage: called with each stage's
+    # name (it waits there for the kernels that stage uses), not for its own "compiling" line
+    from rich.progress import Progress
+
+    from robustmbs import _warmup
+    from robustmbs.cli import _compile_ahead, _RichProgress
+
+    seen: list[str] = []
+    bar = _RichProgress(Progress(disable=True))
+    bar.before_stage = seen.append
+    for name in ("calibration", "compiling", "time_domain"):
+        bar.stage(name)
+    assert seen == ["calibration", "time_domain"] and bar.name == "time domain"
+
+    # a warm cache: nothing starts and no stage waits
+    bar = _RichProgress(Progress(disable=True))
+    monkeypatch.setattr(_warmup, "kernels_cached", lambda job: True)
+    ahead = _compile_ahead(None, bar)
+    assert not ahead.compiled and bar.before_stage is None and ahead.pending() == ()

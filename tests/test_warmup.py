@@ -28,7 +28,7 @@ def test_tiny_copy_follows_the_case_file_time_and_speed():
     assert tiny.budget.time_transient > 2.0 and speed == 14.0
 
 
-@pytest.mark.parametrize("job", ["time path", "frequency path"])
+@pytest.mark.parametrize("job", ["equilibrium", "frequency path", "time path"])
 def test_each_job_runs_in_process(job):
     # the same calls a spawned job makes; with a warm cache this is seconds
     data, speed = _warmup._tiny(default_config())
@@ -54,7 +54,7 @@ def test_nothing_starts_when_every_kernel_is_cached(monkeypatch):
             pass
 
     w = _warmup.warm_up(default_config(), progress=Recorder())
-    assert not w.compiled and w.seconds == 0.0 and set(w.skipped) == {"time path", "frequency path"}
+    assert not w.compiled and w.seconds == 0.0 and set(w.skipped) == {"equilibrium", "time path", "frequency path"}
     assert calls == []  # no "compiling" line on a warm cache
 
 
@@ -75,3 +75,69 @@ def test_frequency_job_uses_the_numpy_differences_and_restores_them():
     with _warmup._numpy_differences():
         assert mb.static_equilibrium(bm).kernel.startswith("numpy")
     assert mb.static_equilibrium(bm).kernel == "numba"
+
+
+def test_a_failed_job_is_data():
+    # in the pool process: a job's exception comes back as its message, never raised
+    data, speed = _warmup._tiny(default_config())
+    status, message = _warmup._run_job("no such job", data, speed, None)
+    assert status == "failed" and "no such job" in message
+
+
+def test_every_stage_of_a_study_is_placed_on_a_path():
+    # the command line waits before each stage for the jobs of jobs_for_stage(stage); a stage
+    # it does not know waits for every job (safe, but a first run loses the overlap), so each
+    # stage run_study announces must be known, and only the time-domain stage needs the RK4
+    # kernel, after every frequency-path stage
+    from robustmbs.study import run_study
+
+    names: list[str] = []
+
+    class Recorder:
+        def stage(self, name):
+            names.append(name)
+
+        def start(self, total):
+            pass
+
+        def advance(self, n=1):
+            pass
+
+        def finish(self):
+            pass
+
+    cfg = default_config()
+    data, _ = _warmup._tiny(cfg)
+    data["budget"].update(robustness_levels=[0.0, 1.0], robustness_grid=2, robustness_samples=2,
+                          robustness_maxfev=5, sensitivity_samples=8)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as out:
+        run_study(validate_config(data, source="test"), out=out, progress=Recorder(), report=False)
+    known = _warmup._FREQUENCY_STAGES | _warmup._TIME_STAGES
+    assert set(names) <= known, set(names) - known
+    assert {_warmup.jobs_for_stage(n) == ("equilibrium", "frequency path") for n in names
+            if n != "time_domain"} == {True}
+    assert "time path" in _warmup.jobs_for_stage("time_domain")
+    assert names.index("time_domain") > max(names.index(n) for n in names if n not in ("psd", "time_domain"))
+
+
+def test_compile_ahead_runs_a_job_beside_the_caller_and_stops_one_still_running(monkeypatch):
+    # spawned processes (a warm cache here, so the equilibrium's job is an import and a few
+    # linearisations): wait() returns once that job has ended, with its time; a job still
+    # running when close() comes is stopped, not waited for
+    monkeypatch.setattr(_warmup, "kernels_cached", lambda job: job != "equilibrium")
+    with _warmup.CompileAhead(default_config()) as ahead:
+        assert ahead.needed == ["equilibrium"] and ahead.pending() == ("equilibrium",)
+        assert ahead.wait(_warmup.jobs_for_stage("table")) > 0.0
+        assert ahead.pending() == () and ahead.wait() == 0.0
+    w = ahead.result()
+    assert not w.failed and w.jobs["equilibrium"] > 0.0 and w.seconds >= w.jobs["equilibrium"]
+    assert set(w.skipped) == {"frequency path", "time path"}
+
+    import time
+
+    ahead = _warmup.CompileAhead(default_config()).start()
+    t0 = time.perf_counter()
+    ahead.close()  # at once: the spawned process is still importing
+    assert ahead.pending() == ("equilibrium",) and time.perf_counter() - t0 < 5.0

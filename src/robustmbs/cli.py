@@ -70,8 +70,13 @@ class _RichProgress:
         self.name = "working"
         self.task: Any = None
         self._compiling = False
+        #: called with each stage's name before it starts (the compile-ahead's wait for the
+        #: kernels that stage uses); not for the "compiling" line itself
+        self.before_stage: Any = None
 
     def stage(self, name: str) -> None:
+        if self.before_stage is not None and name != "compiling":
+            self.before_stage(name)
         self.name = name.replace("_", " ")
 
     def compiling(self, on: bool) -> None:
@@ -192,18 +197,31 @@ def _case(cfg: Any, study: Path | None) -> Any:
     return build_case(cfg, None if study is None else Path(study).resolve().parent)
 
 
-def _compile_ahead(cfg: Any, progress: _RichProgress) -> None:
-    """Compile the study's kernels before it, in parallel, when numba's cache lacks them; say so."""
-    from robustmbs._warmup import warm_up
+def _compile_ahead(case: Any, progress: _RichProgress) -> Any:
+    """Start compiling the study's kernels beside it, when numba's cache lacks them.
 
-    w = warm_up(cfg, progress=progress)
-    if not w.compiled:
+    Returns the running :class:`robustmbs._warmup.CompileAhead`: the progress object waits,
+    before each stage, for the jobs whose kernels that stage uses (the frequency-path stages
+    start once the equilibrium's and the output-power kernels are compiled; the time-domain
+    stage also waits for the RK4 kernel, which compiles meanwhile)."""
+    from robustmbs._warmup import CompileAhead, jobs_for_stage
+
+    ahead = CompileAhead(case, progress=progress).start()
+    if ahead.compiled:
+        progress.before_stage = lambda stage: ahead.wait(jobs_for_stage(stage))
+    return ahead
+
+
+def _compile_report(ahead: Any) -> None:
+    """Say what the compile-ahead did (nothing on a warm cache)."""
+    if ahead is None or not ahead.compiled:
         return
+    w = ahead.result()
     jobs = ", ".join(f"{k} {v:.0f} s" for k, v in w.jobs.items())
-    _err.print(f"compiled the numba kernels in {w.seconds:.0f} s ({jobs or 'none'}; first run: later runs "
-               "load them from the cache)", highlight=False, markup=False)
+    _err.print(f"compiled the numba kernels in {w.seconds:.0f} s beside the stages ({jobs or 'none'}; first run: "
+               "later runs load them from the cache)", highlight=False, markup=False)
     for name, why in w.failed.items():
-        _err.print(f"compiling the {name} ahead failed ({why}); the study compiles it as it goes",
+        _err.print(f"compiling the {name} ahead failed ({why}); the study compiled it as it went",
                    highlight=False, markup=False)
 
 
@@ -241,7 +259,8 @@ def study(
                                        "on 2 cores for the reference study).")] = False,
     report: Annotated[bool, typer.Option(help="Draw the figures and write report.html.")] = True,
     compile_ahead: Annotated[bool, typer.Option(help="On a first run (numba cache empty), compile the kernels "
-                                                "first, the time and the frequency path in parallel processes.")]
+                                                "in parallel processes beside the study, each one ready before "
+                                                "the first stage that uses it.")]
     = True,
 ) -> None:
     """Run the whole robust-design study of a case and write OUT (summary.json, study.nc, table1, figures,
@@ -253,16 +272,22 @@ def study(
         cfg = _config(study_file, seed=seed, samples=samples, executor=executor, workers=workers,
                       scheduler=scheduler, full=full)
         case = _case(cfg, study_file)
+        ahead = None
         with _progress() as p:
             progress = _RichProgress(p)
-            if compile_ahead:
-                _compile_ahead(case, progress)
-            watch = _CompileWatch(progress)
-            with watch.watching():
-                res = run_study(case, out=out, resume=resume, progress=progress, report=report)
+            try:
+                if compile_ahead:
+                    ahead = _compile_ahead(case, progress)
+                watch = _CompileWatch(progress)
+                with watch.watching():
+                    res = run_study(case, out=out, resume=resume, progress=progress, report=report)
+            finally:
+                if ahead is not None:  # a study that stopped early stops its jobs too
+                    ahead.close()
     except (InputError, SimulationError) as err:
         _fail(err)
         return
+    _compile_report(ahead)
     if watch.names:  # kernels the cache lacked, compiled in this process as the stages ran
         _err.print(f"compiled {len(watch.names)} numba function(s) during the stages in {watch.seconds:.0f} s "
                    "(later runs load them from the cache)", highlight=False, markup=False)

@@ -610,6 +610,26 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
                 conv_init = _replicate_convergence(G_q[0], target, rep_of)
                 conv_opt = _replicate_convergence(G_q[1], target, rep_of)
                 G_out = G_q
+        sens = None
+        if b.sensitivity_samples:
+            if b.sensitivity_samples < 8:
+                raise InputError(f"`budget.sensitivity_samples` must be 0 (no stage) or >= 8, got "
+                                 f"{b.sensitivity_samples}")
+            with _Stage("sensitivity", timings, prog):
+                from robustmbs.study._sensitivity import sensitivity
+
+                sens = sensitivity(case, d_opt, n=b.sensitivity_samples, speed=speed, threads=workers)
+        with _Stage("robustness", timings, prog):
+            levels = tuple(float(x) for x in b.robustness_levels)
+            p_rob = problem(b.robustness_samples, lines)
+            rob = rd.robustness(
+                p_rob.performance, box, target=target, levels=levels, reference_level=level,
+                grids=_grids(case, b.robustness_grid), method=method,
+                performance_batch=functools.partial(p_rob.performance_batch, rank_update=True),
+                maxfev=b.robustness_maxfev, xtol=cfg.design.xtol, progress=prog,
+            )
+        # the time path last: on a first run its RK4 kernel compiles beside the stages above
+        # (the command line's compile-ahead), and none of them depends on it
         with _Stage("time_domain", timings, prog):
             base = None if case.base_dir is None else str(case.base_dir)
             td = CaseTimeDomain(cfg, base, (tuple(d_init), tuple(d_opt)), speed, level)
@@ -637,24 +657,6 @@ def _run(case: Case, folder: OutputFolder, *, resume: bool, progress: Any, repor
             psd_freq = p_psd.psd(np.stack([d_init, d_opt]), level, f=np.maximum(acc_f, 1e-9))
             psd_freq_mean = np.nanmean(psd_freq[:, ok_time[: psd_freq.shape[1]]], axis=1)
             excitation = _excitation_realisation(case, speed)
-        sens = None
-        if b.sensitivity_samples:
-            if b.sensitivity_samples < 8:
-                raise InputError(f"`budget.sensitivity_samples` must be 0 (no stage) or >= 8, got "
-                                 f"{b.sensitivity_samples}")
-            with _Stage("sensitivity", timings, prog):
-                from robustmbs.study._sensitivity import sensitivity
-
-                sens = sensitivity(case, d_opt, n=b.sensitivity_samples, speed=speed, threads=workers)
-        with _Stage("robustness", timings, prog):
-            levels = tuple(float(x) for x in b.robustness_levels)
-            p_rob = problem(b.robustness_samples, lines)
-            rob = rd.robustness(
-                p_rob.performance, box, target=target, levels=levels, reference_level=level,
-                grids=_grids(case, b.robustness_grid), method=method,
-                performance_batch=functools.partial(p_rob.performance_batch, rank_update=True),
-                maxfev=b.robustness_maxfev, xtol=cfg.design.xtol, progress=prog,
-            )
     finally:
         session.close()
 
