@@ -207,8 +207,18 @@ def _compile_ahead(case: Any, progress: _RichProgress) -> Any:
     from robustmbs._warmup import CompileAhead, jobs_for_stage
 
     ahead = CompileAhead(case, progress=progress).start()
+    said: set[str] = set()
+
+    def before(stage: str) -> None:
+        ahead.wait(jobs_for_stage(stage))
+        left = [j for j in ahead.pending() if j not in said]
+        if left:  # once per job: what still compiles while the stages run
+            said.update(left)
+            _err.print(f"compiling the {' and '.join(left)} kernels beside the stages (the first stage "
+                       "that uses them waits for them)", highlight=False, markup=False)
+
     if ahead.compiled:
-        progress.before_stage = lambda stage: ahead.wait(jobs_for_stage(stage))
+        progress.before_stage = before
     return ahead
 
 
