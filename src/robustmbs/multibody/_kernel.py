@@ -408,24 +408,31 @@ def _mtvi(R, i, x):
 
 
 @numba.njit(**_JIT_LOOP)
+def _atan2_terms(x, y, xd, yd, qx, qy):
+    """The angle ``atan2(y, x)``, the quadratic velocity term of its second derivative and
+    ``rho2 = x^2 + y^2``, from ``x``, ``y``, their rates ``xd``, ``yd`` and the quadratic
+    terms ``qx``, ``qy`` of their second derivatives:
+    ``d2/dt2 atan2(y, x) = (x y'' - y x'') / rho2 - 2 (x x' + y y') (x y' - y x') / rho2^2``.
+    Shared by the angle-driver rows and the gear and rack rows (:func:`_ground_angle`)."""
+    rho2 = x * x + y * y
+    quad = (x * qy - y * qx) / rho2 - 2 * (x * xd + y * yd) * (x * yd - y * xd) / (rho2 * rho2)
+    return math.atan2(y, x), quad, rho2
+
+
+@numba.njit(**_JIT_LOOP)
 def _ground_angle(a, c, b, W):
     """``_assembly._ground_angle``: the angle ``atan2(c . b, a . b)`` of a body about a
     ground-fixed axis, its quadratic velocity term and ``k`` (``dtheta/dt = k . W``)."""
     x = _dot(a, b)
     y = _dot(c, b)
-    rho2 = x * x + y * y
     wb = _cross(W, b)
-    xd = _dot(a, wb)
-    yd = _dot(c, wb)
     wwb = _cross(W, wb)
-    qx = _dot(a, wwb)
-    qy = _dot(c, wwb)
+    th, quad, rho2 = _atan2_terms(x, y, _dot(a, wb), _dot(c, wb), _dot(a, wwb), _dot(c, wwb))
     bc = _cross(b, c)
     ba = _cross(b, a)
     kk = ((x * bc[0] - y * ba[0]) / rho2, (x * bc[1] - y * ba[1]) / rho2,
           (x * bc[2] - y * ba[2]) / rho2)
-    quad = (x * qy - y * qx) / rho2 - 2 * (x * xd + y * yd) * (x * yd - y * xd) / (rho2 * rho2)
-    return math.atan2(y, x), quad, kk
+    return th, quad, kk
 
 
 @numba.njit(**_JIT_LOOP)
@@ -457,25 +464,22 @@ def _row(typ, al_, bl_, si_, sj_, k, rA, RA, vA, WA, i, j, cc):
         c = _mvi(RA, i, _g3(si_, k))
         x = _dot(a, b)
         y = _dot(c, b)
-        rho2 = x * x + y * y
         axb = _cross(a, b)
         cxb = _cross(c, b)
         dW = _sub(Wi_, Wj_)
-        xd = _dot(axb, dW)
-        yd = _dot(cxb, dW)
         wa = _cross(Wi_, a)
         wb = _cross(Wj_, b)
         wc = _cross(Wi_, c)
         qx = _dot(_cross(Wi_, wa), b) + 2 * _dot(wa, wb) + _dot(a, _cross(Wj_, wb))
         qy = _dot(_cross(Wi_, wc), b) + 2 * _dot(wc, wb) + _dot(c, _cross(Wj_, wb))
-        quad = (x * qy - y * qx) / rho2 - 2 * (x * xd + y * yd) * (x * yd - y * xd) / (rho2 * rho2)
+        th, quad, rho2 = _atan2_terms(x, y, _dot(axb, dW), _dot(cxb, dW), qx, qy)
         for m in range(3):
             gm = (x * cxb[m] - y * axb[m]) / rho2
             cc[0, m] = 0.0
             cc[1, m] = 0.0
             cc[0, 3 + m] = gm
             cc[1, 3 + m] = -gm
-        return math.atan2(y, x), quad
+        return th, quad
     if typ == 3:  # distance: |P_j - P_i| - length (length in al_[k, 0])
         swi = _mvi(RA, i, _g3(si_, k))
         swj = _mvi(RA, j, _g3(sj_, k))
