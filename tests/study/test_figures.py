@@ -2,7 +2,8 @@
 
 The results directory is synthetic but follows /work/notes/study_contract.md exactly (names,
 dimensions, units), with plausible magnitudes for the reference vehicle at V = 6 m/s.
-:func:`write_results` is also used by test_report.py.
+:func:`write_results` is also used by test_report.py and conftest.py (``synthetic_results``,
+the directory drawn once for this file, test_report.py and test_report_browser.py).
 """
 
 from __future__ import annotations
@@ -177,10 +178,11 @@ def write_results(out: Path, *, drop: tuple[str, ...] = (), keep: tuple[str, ...
 
 
 @pytest.fixture(scope="module")
-def results(tmp_path_factory) -> tuple[Path, FigureFiles]:
-    out = tmp_path_factory.mktemp("study") / "robustmbs-results"
-    write_results(out)
-    return out, make_figures(out)
+def results(synthetic_results) -> tuple[Path, FigureFiles]:
+    # write_results(out) and make_figures(out), drawn once for this file, test_report.py and
+    # test_report_browser.py (tests/study/conftest.py); the tests here only read it
+    out, _, files, _ = synthetic_results
+    return out, files
 
 
 def test_every_figure_is_written_as_valid_png_and_pdf(results):

@@ -1,7 +1,8 @@
 """write_report: one self-contained HTML page with every figure embedded and the study's numbers.
 
 The results directory is the synthetic, contract-shaped one of test_figures.py (its
-``write_results`` is loaded from there, so that both files test the same directory).
+``write_results`` is loaded from there, so that both files test the same directory; the
+drawn directory itself is the session fixture ``synthetic_results`` of conftest.py).
 """
 
 from __future__ import annotations
@@ -37,11 +38,10 @@ class _Collect(HTMLParser):
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory) -> tuple[Path, dict, str]:
-    out = tmp_path_factory.mktemp("report") / "robustmbs-results"
-    summary = write_results(out)
-    make_figures(out)
-    path = write_report(out)
+def report(synthetic_results) -> tuple[Path, dict, str]:
+    # write_results(out), make_figures(out) and write_report(out), drawn once for this file,
+    # test_figures.py and test_report_browser.py (tests/study/conftest.py); read only here
+    out, summary, _, path = synthetic_results
     return out, summary, path.read_text(encoding="utf-8")
 
 

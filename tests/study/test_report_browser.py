@@ -12,7 +12,6 @@ it the test is skipped and says so.
 from __future__ import annotations
 
 import html
-import importlib.util
 import json
 import re
 import shutil
@@ -21,12 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from robustmbs.study._figures import FIGURE_NAMES, make_figures
-from robustmbs.study._report import write_report
-
-_spec = importlib.util.spec_from_file_location("_study_synthetic_browser", Path(__file__).with_name("test_figures.py"))
-_synthetic = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_synthetic)
+from robustmbs.study._figures import FIGURE_NAMES
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no chromium on PATH: `apt-get install -y chromium` "
@@ -77,11 +71,13 @@ def _console_lines(stderr: str) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory) -> Path:
+def report(synthetic_results, tmp_path_factory) -> Path:
+    # the synthetic results with every figure as SVG (inlined by the page), PNG and PDF (linked)
+    # and report.html, drawn once for this file, test_figures.py and test_report.py
+    # (tests/study/conftest.py); copied, as the probe page is written beside the report
     out = tmp_path_factory.mktemp("browser") / "robustmbs-results"
-    _synthetic.write_results(out)
-    make_figures(out, formats=("svg", "png"))  # the page inlines the SVG; the PNG is linked
-    return write_report(out)
+    shutil.copytree(synthetic_results[0], out)
+    return out / synthetic_results[3].name
 
 
 def test_every_figure_renders_and_the_page_raises_no_error(report, tmp_path):
