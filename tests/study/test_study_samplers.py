@@ -17,6 +17,7 @@ References:
 from __future__ import annotations
 
 import dataclasses
+import shutil
 
 import numpy as np
 import pytest
@@ -91,7 +92,11 @@ def test_a_sobol_table_from_its_replicates_and_the_time_path_unchanged(tmp_path)
     assert "independent Monte Carlo samples" in (tmp_path / "mc" / "table1.md").read_text("utf-8")
     from robustmbs.study._report import write_report
 
-    html = write_report(tmp_path / "sobol").read_text("utf-8")
+    # the page of a copy without study.nc: its sampler line is written from summary.json (the
+    # init block), and without study.nc write_report draws no figures (all seven in three
+    # formats took ~8 s here; they are tested in test_figures.py and test_study_run.py)
+    shutil.copytree(tmp_path / "sobol", tmp_path / "page", ignore=shutil.ignore_patterns("study.nc", "samples"))
+    html = write_report(tmp_path / "page").read_text("utf-8")
     assert "scrambled Sobol&#x27;, 4 independent replicates of 8 points (intervals: Student t" in html
     # resumed: the design's store is reused and gives the same numbers
     again = run_study(_case("sobol", 4), out=tmp_path / "sobol", report=False, resume=True)
