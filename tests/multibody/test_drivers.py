@@ -55,7 +55,9 @@ def _crank_energy(th: np.ndarray, w: float, h: float = 1e-6) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def crank_runs():
-    kw = {"t_end": 1.0, "dt": 0.002, "reactions": True}
+    # 0.6 s at OMEGA0 = 12 rad/s is 7.2 rad, more than one turn: every crank angle is passed
+    # (the kinematics and the torque are periodic in it) and the angle wraps; 1 s repeated it
+    kw = {"t_end": 0.6, "dt": 0.002, "reactions": True}
     return mb.simulate(_driven_crank(), method="rk4", **kw), \
         mb.simulate(_driven_crank(), method="rk4-numba", **kw)
 

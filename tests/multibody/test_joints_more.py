@@ -27,7 +27,9 @@ def test_cylindrical_joint_free_fall_with_steady_spin():
     b = model.add_body("b", 2.0, np.diag([0.1, 0.2, 0.3]), (0, 0, 0), angular_velocity=(0, 0, 3.0))
     model.add_joint(mb.Cylindrical(model.ground, b, (0, 0, 0), (0, 0, 1), name="cyl"))
     assert model.assemble().n_dof == 2
-    res = mb.simulate(model, t_end=0.5, dt=1e-3)
+    # dt = 2 ms (250 numpy steps, not 500): the fall is exact for RK4 (a quadratic), the spin's
+    # angle error is RK4's dt^4 one, 1e-12 rad here (6e-14 at 1 ms), far below the 1e-9 checked
+    res = mb.simulate(model, t_end=0.5, dt=2e-3)
     np.testing.assert_allclose(res.position("b")[:, 2], 0.5 * G[2] * res.t**2, atol=1e-10)
     np.testing.assert_allclose(res.position("b")[:, :2], 0.0, atol=1e-12)
     angle, rate = mb.joint_coordinate(res, "cyl")
@@ -50,7 +52,9 @@ def test_universal_joint_follows_the_cardan_law(method):
                                  name="cardan"))
     model.add_joint(mb.JointDriver(rin, mb.FunctionMotion(
         lambda t: w * t, lambda t: w + 0 * t, lambda t: 0 * t), name="motor"))
-    res = mb.simulate(model, t_end=0.5, dt=1e-3, method=method)
+    # dt = 2 ms (half the numpy path's steps of 1 ms): RK4's dt^4 error is then 1e-11 rad on
+    # theta_1, 6e-11 rad on theta_2 and 8e-12 on the rate, still 80x or more below the checks
+    res = mb.simulate(model, t_end=0.5, dt=2e-3, method=method)
     assert res.ok.all()
     th1, _ = mb.joint_coordinate(res, "in")
     th2, rate2 = mb.joint_coordinate(res, "out")
@@ -79,7 +83,10 @@ def test_sliding_on_an_incline(joint):
         g_par = (G @ D_LINE) * D_LINE
     dof = {"point_on_plane": 5, "planar": 3, "point_on_line": 4}[joint]
     assert model.assemble().n_dof == dof
-    res = mb.simulate(model, t_end=0.5, dt=1e-3)
+    # dt = 5 ms (100 numpy steps, not 500): RK4 is exact on the quadratic r(t) and on the
+    # steady spin about the plane's normal (isotropic inertia), so the errors are round-off
+    # (1e-15 m, the same at 1, 2 and 5 ms) against the 1e-10 checked, over the same 0.5 s
+    res = mb.simulate(model, t_end=0.5, dt=5e-3)
     np.testing.assert_allclose(res.position("b"), 0.5 * np.outer(res.t**2, g_par), atol=1e-10)
     W = np.einsum("tij,tj->ti", mb.rotation_matrix(res.orientation("b")),
                   res.angular_velocity("b"))
