@@ -25,6 +25,7 @@ Usage::
     python benchmarks/bench_first_run.py                # the reference study, first and second run
     python benchmarks/bench_first_run.py --quick        # a tiny budget: compile time dominates
     python benchmarks/bench_first_run.py --quick --compare
+    python benchmarks/bench_first_run.py --baseline 112de14   # that commit's runs, then HEAD's, and the ratios
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -69,6 +71,28 @@ def quick_case(path: Path) -> None:
     path.write_text(head + "\n" + QUICK_BUDGET + tail.lstrip("\n"), encoding="utf-8")
 
 
+class _Load:
+    """The 1-minute load average sampled every 5 s while open: its range, for the record."""
+
+    def __enter__(self) -> _Load:
+        self.values = [os.getloadavg()[0]]
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+        self._thread.start()
+        return self
+
+    def _sample(self) -> None:
+        while not self._stop.wait(5.0):
+            self.values.append(os.getloadavg()[0])
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def __str__(self) -> str:
+        return f"load {min(self.values):.1f}-{max(self.values):.1f}"
+
+
 def run(tmp: Path, label: str, cache: Path, study: Path | None, extra: list[str],
         src: Path | None = None) -> dict[str, float]:
     out = tmp / f"out-{label.split()[0]}-{len(list(tmp.iterdir()))}"
@@ -78,17 +102,30 @@ def run(tmp: Path, label: str, cache: Path, study: Path | None, extra: list[str]
     cmd = [sys.executable, "-m", "robustmbs", "study", *([str(study)] if study else []), "--out", str(out),
            "--no-report", *extra]
     t0 = time.perf_counter()
-    res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False, cwd=tmp)
+    with _Load() as load:
+        res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False, cwd=tmp)
     wall = time.perf_counter() - t0
     if res.returncode != 0:
         raise SystemExit(f"{label}: {' '.join(cmd)} failed:\n{res.stdout}\n{res.stderr}")
     compiled = [ln for ln in res.stderr.splitlines() if ln.startswith(("compiled the numba", "compiling the"))]
     stages = json.loads((out / "summary.json").read_text())["timings_s"]
-    print(f"{label:<28} wall {wall:6.1f} s   stages {stages.get('total', float('nan')):6.1f} s   "
-          + "  ".join(f"{k} {v:.1f}" for k, v in stages.items() if k != "total"))
+    print(f"{label:<28} wall {wall:6.1f} s   stages {stages.get('total', float('nan')):6.1f} s   ({load})   "
+          + "  ".join(f"{k} {v:.1f}" for k, v in stages.items() if k != "total"), flush=True)
     for line in compiled:
         print(f"{'':<28} {line}")
     return {"wall": wall, **stages}
+
+
+def _clone(tmp: Path, rev: str) -> tuple[Path, str]:
+    """``src`` of revision ``rev`` extracted under ``tmp/<rev>`` (git archive); its short hash."""
+    root = Path(__file__).resolve().parents[1]
+    short = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", rev], capture_output=True, text=True,
+                           check=True).stdout.strip()
+    dest = tmp / f"clone-{short}"
+    dest.mkdir()
+    archive = subprocess.run(["git", "-C", str(root), "archive", rev, "src"], capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    return dest / "src", short
 
 
 def main() -> None:
@@ -98,27 +135,34 @@ def main() -> None:
     ap.add_argument("--clone", action="store_true",
                     help="run a fresh clone of HEAD (git archive), so that edits to the working tree during the "
                          "runs cannot invalidate the cache between them")
+    ap.add_argument("--baseline", metavar="REV", default=None,
+                    help="also a first and a second run of a fresh clone of REV (e.g. an older commit), before "
+                         "HEAD's, and the ratios HEAD / REV (implies --clone)")
     args = ap.parse_args()
     print(machine_note())
     with tempfile.TemporaryDirectory(prefix="bench-first-run-") as t:
         tmp = Path(t)
-        src = None
-        if args.clone:
-            root = Path(__file__).resolve().parents[1]
-            archive = subprocess.run(["git", "-C", str(root), "archive", "HEAD", "src"], capture_output=True,
-                                     check=True).stdout
-            subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive, check=True)
-            src = tmp / "src"
-            head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
-                                  text=True, check=True).stdout.strip()
-            print(f"fresh clone of {head}")
         study = None
         if args.quick:
             study = tmp / "quick.toml"
             quick_case(study)
+        base = None
+        if args.baseline:
+            bsrc, bhead = _clone(tmp, args.baseline)
+            print(f"baseline: fresh clone of {bhead}")
+            base = (run(tmp, f"first run, {bhead}", tmp / "cache-base", study, [], bsrc),
+                    run(tmp, f"second run, {bhead}", tmp / "cache-base", study, [], bsrc))
+        src = None
+        head = "working tree"
+        if args.clone or args.baseline:
+            src, head = _clone(tmp, "HEAD")
+            print(f"fresh clone of {head}")
         cache = tmp / "numba-cache"
-        run(tmp, "first run (empty cache)", cache, study, [], src)
-        run(tmp, "second run (cache warm)", cache, study, [], src)
+        first = run(tmp, f"first run (empty cache), {head}", cache, study, [], src)
+        second = run(tmp, f"second run (cache warm), {head}", cache, study, [], src)
+        if base is not None:
+            print(f"ratio {head} / {bhead}: first run {first['wall'] / base[0]['wall']:.2f}, "
+                  f"second run {second['wall'] / base[1]['wall']:.2f}")
         if args.compare:
             run(tmp, "first run, no compile-ahead", tmp / "numba-cache-2", study, ["--no-compile-ahead"], src)
 
