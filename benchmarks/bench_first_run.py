@@ -7,11 +7,18 @@ fresh ``pip install``), the second finds the first one's. ``--compare`` adds a f
 as before issue 14), in its own empty cache. Stage times come from each run's summary.json.
 
 Measured (``--clone``, the reference study, this project's 2-core machine, 2026-12-20, shared
-with other work; wall times, stage times from summary.json):
+with other work; wall times, stage times from summary.json; "stages" of a first run include
+the waits for the kernels; the load is sampled during each run, its own processes included):
 
 ==============================  =====  ======  =========  ==================================
 run                             load   wall    stages     compile-ahead
 ==============================  =====  ======  =========  ==================================
+first (empty cache), 112de14    0.1-2  151 s   63 s       83 s before the stages (frequency
+                                                          53 s, time 78 s, in parallel)
+second (cache warm), 112de14    1.5-2  64 s    60 s       none
+first (empty cache), cc1ad6f    1.8-2  145 s   138 s      96 s beside the stages (equilibrium
+                                                          47 s then time 46 s; frequency 62 s)
+second (cache warm), cc1ad6f    2.0-2  66 s    61 s       none
 first (empty cache), 2d37741    0.6-2  166 s   75 s       87 s (frequency 58 s, time 82 s)
 second (cache warm), 2d37741    0.6-2  75 s    70 s       none
 first (empty cache), 84e2ca6    3-4    204 s   116 s      83 s (frequency 55 s, time 78 s)
@@ -19,6 +26,12 @@ second (cache warm), 84e2ca6    3-4    118 s   113 s      none
 first (empty cache), 43e1fe1    7-10   772 s   276 s      481 s (frequency 349 s, time 450 s)
 second (cache warm), 43e1fe1    5-7    269 s   257 s      none
 ==============================  =====  ======  =========  ==================================
+
+The first two pairs are one ``--baseline 112de14`` run (ratio first 0.96, second 1.03). At
+cc1ad6f the frequency-path stages (30 s) ran while the RK4 kernel compiled, and the first run
+is at the two cores' floor: about 155 s of CPU compiling (47 + 62 + 46 s) plus 128 s of
+stages (the time-domain stage alone 83 s: 32 records of 100 s at about 2.6 s of CPU each) is
+283 s of CPU, 141 s on two cores.
 
 Usage::
 
