@@ -123,8 +123,10 @@ def child(job: str, study: str | None, env_extra: dict[str, str], run_too: bool,
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--job", action="append", choices=["time path", "frequency path"],
-                    help="the warm-up job (default: both)")
+    ap.add_argument("--job", action="append", choices=["equilibrium", "time path", "frequency path"],
+                    help="the warm-up job (default: the time path and the frequency path; in a fresh cache the "
+                         "time path's job also compiles the equilibrium's kernel, which its static "
+                         "equilibrium calls)")
     ap.add_argument("--study", type=Path, default=None, help="a case file (default: the reference study)")
     ap.add_argument("--env", action="append", default=[], metavar="KEY=VALUE[,KEY=VALUE]",
                     help="a variant: variables set in its children (repeat for several variants)")
