@@ -141,3 +141,82 @@ def test_compile_ahead_runs_a_job_beside_the_caller_and_stops_one_still_running(
     t0 = time.perf_counter()
     ahead.close()  # at once: the spawned process is still importing
     assert ahead.pending() == ("equilibrium",) and time.perf_counter() - t0 < 5.0
+
+
+def test_a_killed_job_process_is_a_failed_job_not_a_hang(monkeypatch, tmp_path):
+    # multiprocessing.Pool never returns the job of a process that died while running it (the
+    # kernel's OOM killer, a crash in LLVM); wait() must notice, count the job failed and return,
+    # not block forever. The job here kills its own process (a module the spawned process imports).
+    import importlib
+    import threading
+
+    (tmp_path / "_killed_job.py").write_text(
+        "import os, signal\n\n\ndef run(name, data, speed, base_dir):\n"
+        "    os.kill(os.getpid(), signal.SIGKILL)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(_warmup, "_run_job", importlib.import_module("_killed_job").run)
+    monkeypatch.setattr(_warmup, "kernels_cached", lambda job: job == "time path")
+    ahead = _warmup.CompileAhead(default_config()).start()
+    try:
+        waiter = threading.Thread(target=ahead.wait, daemon=True)
+        waiter.start()
+        waiter.join(60.0)
+        assert not waiter.is_alive(), "wait() hangs on a job whose process was killed"
+        assert ahead.pending() == () and set(ahead.failed) == {"equilibrium", "frequency path"}
+        assert "exit code -9" in ahead.failed["equilibrium"] and not ahead.result().jobs
+    finally:
+        if ahead._pool is not None:
+            ahead._pool.terminate()  # without the fix: the pool still waits for its lost jobs
+        ahead.close()
+
+
+def test_ctrl_c_is_the_parents_and_close_leaves_no_process(monkeypatch, tmp_path):
+    # the terminal's Ctrl-C reaches every process of the command: a job's process ignores it
+    # (no traceback from each, no replacement process started), the parent's close() stops the
+    # jobs still running, and no process of the pool is left behind
+    import importlib
+    import os
+    import signal
+    import time
+
+    (tmp_path / "_slow_job.py").write_text(
+        "import os, time\n\n\ndef run(name, data, speed, base_dir):\n"
+        f"    open(os.path.join({str(tmp_path)!r}, name), 'w').close()\n"
+        "    time.sleep(60)\n    return 'ok', 60.0\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(_warmup, "_run_job", importlib.import_module("_slow_job").run)
+    monkeypatch.setattr(_warmup, "kernels_cached", lambda job: job == "time path")
+    ahead = _warmup.CompileAhead(default_config()).start()
+    workers = ahead._workers
+    try:
+        deadline = time.monotonic() + 60.0
+        while not all((tmp_path / j).exists() for j in ahead.needed) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert len(workers) == 2 and all((tmp_path / j).exists() for j in ahead.needed)
+        for p in workers:
+            os.kill(p.pid, signal.SIGINT)
+        time.sleep(1.0)
+        assert all(p.exitcode is None for p in workers)  # still compiling
+        assert ahead.wait([]) == 0.0 and ahead.pending() == ("equilibrium", "frequency path")
+    finally:
+        t0 = time.perf_counter()
+        ahead.close()
+    assert time.perf_counter() - t0 < 10.0 and all(p.exitcode is not None for p in workers)
+
+
+def test_a_job_ended_but_not_waited_for_is_counted_at_close(monkeypatch, tmp_path):
+    # a study that never waited for a job (it stopped early, or no stage used it) still reports
+    # the job that did end: close() counts it instead of terminating it as still running
+    import importlib
+    import time
+
+    (tmp_path / "_quick_job.py").write_text("def run(name, data, speed, base_dir):\n    return 'ok', 0.5\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(_warmup, "_run_job", importlib.import_module("_quick_job").run)
+    monkeypatch.setattr(_warmup, "kernels_cached", lambda job: job != "equilibrium")
+    ahead = _warmup.CompileAhead(default_config()).start()
+    deadline = time.monotonic() + 60.0
+    while not ahead._results["equilibrium"].ready() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    ahead.close()
+    assert ahead.pending() == () and ahead.result().jobs == {"equilibrium": 0.5}

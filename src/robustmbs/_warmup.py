@@ -4,15 +4,16 @@ A fresh install has an empty numba cache, and the first ``robustmbs study`` used
 its kernels one after the other as each stage reached them: the time-domain RK4 kernel, the
 compiled linearisation and the two output-power kernels, 85 s of a 133 s first run on a
 quiet 2-core machine (issue 14). The kernels are ``cache=True``, so a compilation done in any
-process serves every later one. :func:`warm_up` therefore runs a tiny copy of the study's
-own calls in two spawned processes at once, one per solver path, and returns when both are
-done; the study that follows loads every kernel from the cache, in the parent and in its
-worker processes alike. The two jobs compile disjoint kernels: the time path's job the
-equations of motion's (the finite differences of its static equilibrium, then the RK4
-kernel), the frequency path's job the output-power kernels, its linearisations by the numpy
-differences. Measured by benchmarks/bench_compile.py (reference study, fresh cache, CPU time
-of each job's process, 2026-12-20, two loaded cores): the time path's job 92 s, the frequency
-path's 62 s; before, when both compiled the finite differences, 95 s and 100 s.
+process serves every later one. The compile-ahead therefore runs tiny copies of the study's
+own calls in spawned processes (:func:`warm_up`: all at once, returning when all are done);
+the study then loads every kernel from the cache, in the parent and in its worker processes
+alike. The jobs compile disjoint kernels: the equilibrium's job the equations of motion's
+finite differences, the time path's job the RK4 kernel, the frequency path's job the
+output-power kernels, its linearisations by the numpy differences. Measured by
+benchmarks/bench_compile.py (reference study, fresh cache, CPU time of each job's process,
+2026-12-20, two loaded cores), when the time path's job still compiled the finite
+differences itself: the time path's job 92 s, the frequency path's 62 s; before, when both
+compiled the finite differences, 95 s and 100 s.
 
 The jobs call the same public functions as the command line (:func:`robustmbs.study.propagate`
 and :func:`robustmbs.study.optimize_design`) on the user's own study file with a tiny
@@ -63,7 +64,10 @@ _TINY_BUDGET: dict[str, Any] = {
 #: from the cache, or from memory when it runs in the equilibrium's process). Measured
 #: (benchmarks/bench_compile.py, fresh cache, CPU time of each job's process): both jobs
 #: compiled ``_fd_batch`` before, 36 s of CPU time spent twice at once on two cores. In
-#: submission order: on two cores the time path's job waits for the first free process.
+#: submission order: on two cores the time path's job waits for the first free process, the
+#: equilibrium's when that job ends first (measured: 47 s against the frequency path's 62 s).
+#: It starts at once, and compiles ``_fd_batch`` itself too, when a process is free at the
+#: start: three or more cores, or the frequency path's kernels cached (``_kernel.py`` edited).
 _JOBS: dict[str, tuple[tuple[str, str], ...]] = {
     "equilibrium": (("robustmbs.multibody._kernel", "_fd_batch"),),
     "frequency path": (("robustmbs.solvers._power_kernels", "plain_power"),
@@ -91,6 +95,8 @@ def jobs_for_stage(stage: str) -> tuple[str, ...]:
     Returns
     -------
     tuple of str
+        Names of :data:`_JOBS`, in its order: every job for the time-domain stage (and an
+        unknown one), the equilibrium's and the frequency path's for every other stage.
     """
     if stage in _TIME_STAGES or stage not in _FREQUENCY_STAGES:
         return tuple(_JOBS)
@@ -217,6 +223,15 @@ def _run_job(name: str, data: Mapping[str, Any], speed: float | None, base_dir: 
         return "failed", f"{type(exc).__name__}: {exc}"
 
 
+def _quiet_worker() -> None:
+    """A pool process's initializer: Ctrl-C is the parent's (it stops the pool, :meth:`CompileAhead.close`);
+    the terminal's SIGINT, sent to every process of the command, would otherwise end each
+    job's process with its own traceback and let the pool start others in their place."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _tiny(config: Any) -> tuple[dict[str, Any], float | None]:
     data = getattr(config, "config", config).model_dump()  # a built case or its config
     budget = data.get("budget", {})
@@ -274,6 +289,7 @@ class CompileAhead:
         self.needed = [j for j in _JOBS if not kernels_cached(j)]
         self.skipped = tuple(j for j in _JOBS if j not in self.needed)
         self._pool: Any = None
+        self._workers: tuple[Any, ...] = ()
         self._results: dict[str, Any] = {}
         self._t0 = 0.0
         self._ended: dict[str, float] = {}
@@ -290,7 +306,11 @@ class CompileAhead:
         base = getattr(self.config, "base_dir", None)
         self._t0 = time.perf_counter()
         # spawn, not fork: the parent may hold threads (numba, BLAS) that fork would copy mid-state
-        self._pool = mp.get_context("spawn").Pool(_n_processes(len(self.needed)))
+        before = set(mp.active_children())
+        self._pool = mp.get_context("spawn").Pool(_n_processes(len(self.needed)), initializer=_quiet_worker)
+        # the pool's processes as started: Pool replaces one that dies but never returns the job
+        # it was running, so wait() watches these (they end only when the pool ends)
+        self._workers = tuple(set(mp.active_children()) - before)
         for j in self.needed:  # in _JOBS's order: the time path's last, into the first free process
             self._results[j] = self._pool.apply_async(_run_job, (j, data, speed, None if base is None else str(base)))
         return self
@@ -320,8 +340,29 @@ class CompileAhead:
         self._ended[job] = time.perf_counter() - self._t0
         return True
 
+    def _lost(self) -> str | None:
+        """Why the pool can no longer return every job (a process of it ended), else None."""
+        for p in self._workers:
+            if p.exitcode is not None:
+                return f"a compile-ahead process ended (exit code {p.exitcode}) before its job returned"
+        return None
+
+    def _abandon(self, why: str) -> None:
+        """Every job not ended yet fails with ``why``; the pool stops (the study compiles them)."""
+        for j in self.pending():
+            if not self._collect(j, 0.0):
+                self.failed[j] = why
+                self._ended[j] = time.perf_counter() - self._t0
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
     def wait(self, jobs: Iterable[str] | None = None) -> float:
         """Block until ``jobs`` (default: all) have ended; returns the seconds waited.
+
+        A job whose process died (killed, out of memory, a crash in the compiler) ends as
+        failed, with every other job not ended yet: the pool is stopped.
 
         Parameters
         ----------
@@ -343,18 +384,27 @@ class CompileAhead:
             self.progress.start(len(todo))
         while todo:
             for j in list(todo):
-                if self._collect(j, 0.2 if len(todo) > 1 else None):
+                if self._collect(j, 0.2):  # a timeout, also for the last one: _lost() is polled
                     todo.remove(j)
                     if self.progress is not None:
                         self.progress.advance(1)
+            why = self._lost() if todo else None
+            if why is not None:
+                self._abandon(why)
+                if self.progress is not None:
+                    self.progress.advance(len(todo))
+                todo = []
         if self.progress is not None:
             self.progress.finish()
         return time.perf_counter() - t0
 
     def close(self) -> None:
-        """End the pool: at once when every job has ended, else stopping those still running."""
+        """End the pool: at once when every job has ended, else stopping those still running
+        (a job that ended but was not waited for is counted first)."""
         if self._pool is None:
             return
+        for j in self.pending():
+            self._collect(j, 0.0)
         if self.pending():
             self._pool.terminate()
         else:
