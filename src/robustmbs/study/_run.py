@@ -9,8 +9,11 @@ The stages, each a function of the case (and each Monte Carlo stage stored under
 3. the cost map over the box (every pair of variables for n_d = 2; a full factorial for
    n_d = 1 or 3+, shown as slices through its best point) and the optimum;
 4. the statistics at d_init and d_opt with intervals, and the convergence of D;
-5. the time-domain verification (the paper's method) at both designs;
-6. the robustness of the optimum to the uncertainty level;
+5. the sensitivity at d_opt (when ``budget.sensitivity_samples`` asks for it) and the robustness
+   of the optimum to the uncertainty level;
+6. the time-domain verification (the paper's method) at both designs and the frequency path's
+   PSDs at its frequencies: last, as no stage before needs it (on a first run the command line
+   compiles the RK4 kernel beside the stages before it);
 7. ``summary.json``, ``study.nc``, ``table1.md``/``.csv``, the figures and the report.
 
 Names in every output come from the case (design variables, performance components).
