@@ -331,7 +331,7 @@ class CompileAhead:
             return False
         try:
             status, value = res.get()
-        except Exception as exc:  # the pool itself failed (a killed process): data, as a job's failure
+        except Exception as exc:  # a result that did not come back (unpicklable): data, as a job's failure
             status, value = "failed", f"{type(exc).__name__}: {exc}"
         if status == "ok":
             self.jobs[job] = float(value)
