@@ -134,7 +134,7 @@ def _clone(tmp: Path, rev: str) -> tuple[Path, str]:
     root = Path(__file__).resolve().parents[1]
     short = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", rev], capture_output=True, text=True,
                            check=True).stdout.strip()
-    dest = tmp / f"clone-{short}"
+    dest = tmp / f"clone-{short}-{len(list(tmp.glob('clone-*')))}"  # --baseline HEAD: two clones of one commit
     dest.mkdir()
     archive = subprocess.run(["git", "-C", str(root), "archive", rev, "src"], capture_output=True, check=True).stdout
     subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)

@@ -98,6 +98,15 @@ def test_a_sobol_table_from_its_replicates_and_the_time_path_unchanged(tmp_path)
     shutil.copytree(tmp_path / "sobol", tmp_path / "page", ignore=shutil.ignore_patterns("study.nc", "samples"))
     html = write_report(tmp_path / "page").read_text("utf-8")
     assert "scrambled Sobol&#x27;, 4 independent replicates of 8 points (intervals: Student t" in html
+    # every figure draws from a replicated design's study.nc (its convergence curves are the
+    # replicates' running means): PNG only, the formats' own drawing is test_figures.py's
+    from robustmbs.study import make_figures
+
+    figs = make_figures(tmp_path / "sobol", formats=("png",))
+    # this case has one design variable: only the two cost-map figures are skipped, for that
+    assert set(figs.skipped) == {"fig6_cost_map", "cost_decomposition"}
+    assert all("two design variables" in why for why in figs.skipped.values())
+    assert all(len(files) == 1 for name, files in figs.items() if name not in figs.skipped)
     # resumed: the design's store is reused and gives the same numbers
     again = run_study(_case("sobol", 4), out=tmp_path / "sobol", report=False, resume=True)
     assert again.summary["init"] == s["init"]

@@ -1354,7 +1354,7 @@ def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, 
                  h, f, df, ddf, save_every, saved, pt_b, pt_s, o_r, o_p, o_v, o_w, o_a, o_dw,
                  o_ppos, o_pvel, o_pacc, o_lam, tol, status, drift, t0, en, o_en):
     """Advance the samples of groups ``g0 <= g < g1`` by ``nc`` steps (:func:`_steps`);
-    per-sample arrays sliced here, work arrays allocated here once per sample.
+    per-sample arrays sliced here, work arrays allocated here once per sample and chunk.
 
     Group g holds the samples ``order[gstart[g]:gstart[g + 1]]``, which share their drive
     and their massless bodies' rows (:func:`integrate_rk4` groups them): the bodies' motion
