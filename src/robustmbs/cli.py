@@ -69,7 +69,6 @@ class _RichProgress:
         self.p = progress
         self.name = "working"
         self.task: Any = None
-        self._compiling = False
         #: called with each stage's name before it starts (the compile-ahead's wait for the
         #: kernels that stage uses); not for the "compiling" line itself
         self.before_stage: Any = None
@@ -81,7 +80,6 @@ class _RichProgress:
 
     def compiling(self, on: bool) -> None:
         """Say on the bar that numba is compiling (a kernel the cache lacks) while it does."""
-        self._compiling = on
         if self.task is not None:
             self.p.update(self.task, description=f"{self.name} (compiling)" if on else self.name)
 

@@ -672,13 +672,18 @@ class Distance(Joint):
         if length is None:
             self.length = l0
         else:
-            # one rule, one message (as RackPinion's radius): a negative length said '>= 0'
-            # and a string was taken
-            x = float(length) if isinstance(length, (int, float, np.floating, np.integer)) and \
-                not isinstance(length, bool) else float("nan")
-            if not (np.isfinite(x) and x >= 1e-9):
-                raise InputError(f"`length` of joint '{self.name}' must be a finite number > 0 m, got {length!r}")
-            self.length = x
+            self.length = _positive_size("length", self.name, length, at_least=1e-9)
+
+
+def _positive_size(key: str, joint: str, value, *, at_least: float = 0.0, why: str = "") -> float:
+    """``value`` [m] as a float: a real number (a bool or a string is refused, which
+    ``check_positive`` would take), finite, > 0 and >= ``at_least``; else an InputError naming
+    ``key`` of joint ``joint`` (``why``: what the size is, in the message)."""
+    x = float(value) if isinstance(value, (int, float, np.floating, np.integer)) and \
+        not isinstance(value, bool) else float("nan")
+    if not (np.isfinite(x) and x > 0 and x >= at_least):
+        raise InputError(f"`{key}` of joint '{joint}' must be a finite number > 0 m{why}, got {value!r}")
+    return x
 
 
 def _grounded_revolute(what: str, name: str, joint) -> Body:
@@ -814,12 +819,7 @@ class RackPinion(Joint):
         body_r = _grounded("rack", label, rack)
         super().__init__(body_p, body_r, name or f"rack_{pinion.name}_{rack.name}")
         self.pinion, self.rack = pinion, rack
-        r = float(radius) if isinstance(radius, (int, float, np.floating, np.integer)) and \
-            not isinstance(radius, bool) else float("nan")
-        if not (np.isfinite(r) and r > 0):
-            raise InputError(f"`radius` of joint '{self.name}' must be a finite number > 0 m (the pinion's "
-                             f"pitch radius), got {radius!r}")
-        self.radius = r
+        self.radius = _positive_size("radius", self.name, radius, why=" (the pinion's pitch radius)")
         self.point = pinion.point.copy()
         self.axis = pinion.axis.copy()
 

@@ -1369,8 +1369,10 @@ def _batch_chunk(g0, g1, order, gstart, nd, nb, nk, IN, CN, KN, FE, r, p, v, w, 
     and optimises and compiles the whole again, so each level between this entry point and
     the equations of motion costs their compile time once more. The work arrays are
     therefore allocated here, not in a per-sample function between this one and
-    :func:`_steps` (measured by benchmarks/bench_compile.py: that level cost 7 s of the
-    time path's compile)."""
+    :func:`_steps`. Measured by benchmarks/bench_compile.py (fresh cache, 2026-12-20): that
+    level's own share was 7.3 s, yet the time path's job took 87.9 s of compiling with it and
+    87.9 s without it (the entry point's own share grew from 12.5 to 13.6 s and the rest
+    moved within the noise); one level fewer is simpler, not measurably faster."""
     m, J, Jinv, g = IN
     ctyp, cbi, cbj, cdrv, ca, cb, csi, csj = CN
     ktyp, kbi, kbj, kdrv, kka, kkb, ksi, ksj, kref_r, kref_p = KN
