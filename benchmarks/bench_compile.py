@@ -34,6 +34,32 @@ disjoint jobs, one specialisation per function   91.8 s      61.5 s
 the same, ``NUMBA_OPT=1``                        86.8 s
 ===============================================  ==========  ===============
 
+Measured again on a quiet machine (2026-12-21, load 0.4-1.1, ec8c0da; one run per line, in
+a fresh cache each; compile time, LLVM's share in brackets; the time path's job compiles
+``_fd_batch`` too when run alone):
+
+=================================================  ==================  ================
+variant                                            time path           frequency path
+=================================================  ==================  ================
+default                                            60.1 s (35.5 s)     54.0 s (35.4 s)
+``NUMBA_OPT=0``                                    62.1 s (28.0 s)
+``NUMBA_OPT=1``                                    71.7 s (37.6 s)
+``NUMBA_LOOP_VECTORIZE=0``, ``SLP_VECTORIZE=0``    61.1 s (36.0 s)
+no CPython or cfunc wrapper for the callees        70.5 s (37.9 s),
+                                                   default beside it
+                                                   71.0 s (40.8 s)
+the vehicle's unused elements and row types cut    64.5 s (38.7 s),
+(an upper bound of a kernel specialised to the     default beside it
+model; wrong for other models)                     78.8 s (45.9 s)
+=================================================  ==================  ================
+
+The same source compiled in 60 to 79 s in these runs: none of the variants is outside that
+spread except perhaps the cut kernel (0.82 of the run beside it). LLVM's optimisation level
+moves little because most of LLVM's time is machine code (at ``NUMBA_OPT=0`` it still takes
+28 s: every compiled level's module, callees linked in, is code-generated again), and the
+rest is numba's own typing and lowering (a cProfile of the equilibrium's job: type inference
+and lowering spread over some 40 functions and 15,000 IR instructions, no single hot spot).
+
 Usage::
 
     python benchmarks/bench_compile.py                              # both jobs, default settings

@@ -6,13 +6,17 @@ fresh ``pip install``), the second finds the first one's. ``--compare`` adds a f
 ``--no-compile-ahead`` (the kernels compiled one after the other as the stages reach them,
 as before issue 14), in its own empty cache. Stage times come from each run's summary.json.
 
-Measured (``--clone``, the reference study, this project's 2-core machine, 2026-12-20, shared
+Measured (``--clone`` or the working tree, the reference study, this project's 2-core machine,
+2026-12-20 and (the first pair, a quiet machine, the working tree at ec8c0da) 2026-12-21, shared
 with other work; wall times, stage times from summary.json; "stages" of a first run include
 the waits for the kernels; the load is sampled during each run, its own processes included):
 
 ==============================  =====  ======  =========  ==================================
 run                             load   wall    stages     compile-ahead
 ==============================  =====  ======  =========  ==================================
+first (empty cache), ec8c0da    0.6-2  130 s   123 s      85 s beside the stages (equilibrium
+                                                          44 s then time 38 s; frequency 54 s)
+second (cache warm), ec8c0da    1.9-2  68 s    63 s       none
 first (empty cache), 112de14    0.1-2  151 s   63 s       83 s before the stages (frequency
                                                           53 s, time 78 s, in parallel)
 second (cache warm), 112de14    1.5-2  64 s    60 s       none
@@ -27,11 +31,14 @@ first (empty cache), 43e1fe1    7-10   772 s   276 s      481 s (frequency 349 s
 second (cache warm), 43e1fe1    5-7    269 s   257 s      none
 ==============================  =====  ======  =========  ==================================
 
-The first two pairs are one ``--baseline 112de14`` run (ratio first 0.96, second 1.03). At
-cc1ad6f the frequency-path stages (30 s) ran while the RK4 kernel compiled, and the first run
-is at the two cores' floor: about 155 s of CPU compiling (47 + 62 + 46 s) plus 128 s of
+The 112de14 and cc1ad6f pairs are one ``--baseline 112de14`` run (ratio first 0.96, second
+1.03). At cc1ad6f the frequency-path stages (30 s) ran while the RK4 kernel compiled, and the
+first run is at the two cores' floor: about 155 s of CPU compiling (47 + 62 + 46 s) plus 128 s of
 stages (the time-domain stage alone 83 s: 32 records of 100 s at about 2.6 s of CPU each) is
-283 s of CPU, 141 s on two cores.
+283 s of CPU, 141 s on two cores. At ec8c0da on a quiet machine: 54 s before the first stage
+(the frequency path's kernels), 27 s of frequency-path stages while the RK4 kernel compiled,
+37 s of the time-domain stage; the second run's stages, 63 s (43 s of them the time-domain
+stage), are already more than a minute.
 
 Usage::
 
