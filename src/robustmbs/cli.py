@@ -7,6 +7,7 @@ traceback. Progress is shown with rich; the library itself never prints.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -274,7 +275,6 @@ def study(
     """Run the whole robust-design study of a case and write OUT (summary.json, study.nc, table1, figures,
     report)."""
     from robustmbs.study import run_study
-    from robustmbs.study._run import table_rows
 
     try:
         cfg = _config(study_file, seed=seed, samples=samples, executor=executor, workers=workers,
@@ -299,24 +299,43 @@ def study(
     if watch.names:  # kernels the cache lacked, compiled in this process as the stages ran
         _err.print(f"compiled {len(watch.names)} numba function(s) during the stages in {watch.seconds:.0f} s "
                    "(later runs load them from the cache)", highlight=False, markup=False)
-    s = res.summary
+    _out.print(_table1(res.summary, out))
+    _out.print(f"results in {out} ({res.summary['timings_s']['total']:.0f} s)")
+
+
+def _table1(s: dict, out: Path) -> Table:
+    """Table 1 for the terminal: a row per quantity and path, the two designs side by side.
+
+    Three columns (the quantity or the path, the initial design, the optimal one), so that
+    it reads in an 80-column terminal: the paths (frequency, time, multi-fidelity) and the
+    paper's values are rows under each quantity, not columns (nine columns of intervals
+    were cut to "0.00…" at 80 columns). The files keep the wide layout (table1.md, .csv).
+    """
+    from rich import box
+
+    from robustmbs.study._run import table_rows
+
     speed = "" if s["V"] is None else f"V = {s['V']:.3f} m/s, "
-    t = Table(title=f"Table 1, {s['name']}: {speed}d_opt ({_d(s['design_names'], s['d_opt'])})")
-    paper = s.get("paper")
-    cols = ["", "initial", "optimal", "initial (time)", "optimal (time)"]
-    if "init_mf" in s:
-        cols += ["initial (time, multi-fidelity)", "optimal (time, multi-fidelity)"]
-    for col in cols + (["paper init", "paper opt"] if paper else []):
+    t = Table(title=f"Table 1, {s['name']}: {speed}d_opt ({_d(s['design_names'], s['d_opt'])})",
+              caption=f"each path's estimate (its samples), 95 % confidence interval in brackets; the full "
+                      f"table: {out / 'table1.md'}", box=box.SIMPLE_HEAD, pad_edge=False)
+    for col in ("quantity, path", "initial design", "optimal design"):
         t.add_column(col)
+    paths = [f"frequency ({s['init']['n_samples']})", f"time ({s['init_time']['n_samples']})"]
+    if "init_mf" in s:
+        paths.append("multi-fidelity")
+    paper = s.get("paper")
     n_g = len(s["performance_names"])
-    for k, row in enumerate(table_rows(s)):
-        extra = []
-        if paper:
-            key, i = ("mean_G", k) if k < n_g else ("var_G", k - n_g) if k < 2 * n_g else (None, None)
-            extra = ["", ""] if key is None else [_g(paper["init"][key][i]), _g(paper["opt"][key][i])]
-        t.add_row(*row, *extra)
-    _out.print(t)
-    _out.print(f"results in {out} ({s['timings_s']['total']:.0f} s)")
+    rows = table_rows(s)
+    for k, row in enumerate(rows):
+        t.add_row(row[0], "", "")
+        for p, name in enumerate(paths):
+            t.add_row(f"  {name}", row[1 + 2 * p], row[2 + 2 * p])
+        key, i = ("mean_G", k) if k < n_g else ("var_G", k - n_g) if k < 2 * n_g else (None, None)
+        if paper and key is not None:
+            t.add_row("  paper", _g(paper["init"][key][i]), _g(paper["opt"][key][i]))
+        t.rows[-1].end_section = k < len(rows) - 1
+    return t
 
 
 @app.command()
@@ -469,8 +488,11 @@ def show(
     samples: Annotated[bool, typer.Option("--samples", help="Print each sample's inputs beside its G (frequency "
                                           "path) as a table instead of the summary.")] = False,
     csv: Annotated[Path | None, typer.Option(help="With --samples: write the table to this CSV file too.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary's designs and frequency-path "
+                                          "statistics as JSON (full precision) instead of Table 1.")] = False,
 ) -> None:
-    """Print the summary of a results directory, or each sample's inputs and outputs."""
+    """Print Table 1 of a results directory (as ``robustmbs study`` ends), its summary as JSON, or
+    each sample's inputs and outputs."""
     from robustmbs.study import load_summary
 
     try:
@@ -486,8 +508,15 @@ def show(
     except (InputError, SimulationError) as err:
         _fail(err)
         return
-    _out.print_json(data={"name": s.name, "V": s.V, "design_names": s.design_names, "d_init": s.d_init,
-                          "d_opt": s.d_opt, "init": s.init, "opt": s.opt})
+    if as_json:
+        _out.print_json(data={"name": s.name, "V": s.V, "design_names": s.design_names, "d_init": s.d_init,
+                              "d_opt": s.d_opt, "init": s.init, "opt": s.opt})
+        return
+    data = dataclasses.asdict(s)
+    for key in ("init_mf", "opt_mf", "paper"):  # absent, not None, in a summary.json without them
+        if data.get(key) is None:
+            data.pop(key, None)
+    _out.print(_table1(data, out))
 
 
 def main() -> None:

@@ -3,6 +3,7 @@ contract, resume after a kill gives identical numbers, and the cost decompositio
 
 from __future__ import annotations
 
+import io
 import json
 import shutil
 from pathlib import Path
@@ -160,3 +161,49 @@ def test_resume_refuses_another_study(study_dir, tmp_path):
                                    "--seed", "8"])
     assert res.exit_code == 2
     assert "seed" in res.output and "Traceback" not in res.output
+
+
+def test_table1_reads_whole_in_an_80_column_terminal(study_dir):
+    """The command's Table 1 at 80 columns: every estimate and interval on one line, nothing
+    cut to an ellipsis (its nine columns of intervals used to be cut to "0.00…" there), and
+    the paper's values under each of its quantities."""
+    from rich.console import Console
+
+    from robustmbs.cli import _table1
+    from robustmbs.study._run import table_rows
+
+    s = json.loads((study_dir / "out" / "summary.json").read_text("utf-8"))
+    con = Console(width=80, record=True, file=io.StringIO(), markup=False, highlight=False)
+    con.print(_table1(s, study_dir / "out"))
+    text = con.export_text()
+    assert "…" not in text
+    lines = text.splitlines()
+    assert max(len(ln) for ln in lines) <= 80
+    for row in table_rows(s):
+        for cell in row[1:]:  # every path's estimate at both designs, each whole on a line
+            assert any(cell in ln for ln in lines), cell
+    paper_rows = [ln for ln in lines if ln.strip().startswith("paper")]
+    assert len(paper_rows) == 2 * len(s["performance_names"])  # means and variances
+    assert f"{s['paper']['init']['mean_G'][0]:.4g}" in paper_rows[0]
+
+
+def test_show_prints_table1_and_json_on_request(study_dir, tmp_path):
+    """``robustmbs show`` prints the Table 1 that ``study`` ended with (JSON with --json), also
+    for a summary with no multi-fidelity columns and no paper (a user's own case)."""
+    out = study_dir / "out"
+    s = json.loads((out / "summary.json").read_text("utf-8"))
+    res = CliRunner().invoke(app, ["show", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "Table 1" in res.output and "paper" in res.output
+    assert ("multi-fidelity" in res.output) == ("init_mf" in s)
+    assert f"{s['opt']['mean_G'][0]:.3g} [" in res.output
+    res = CliRunner().invoke(app, ["show", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.output)["d_opt"] == s["d_opt"]
+    own = {k: v for k, v in s.items() if k not in ("init_mf", "opt_mf", "paper")}
+    (tmp_path / "own").mkdir()
+    (tmp_path / "own" / "summary.json").write_text(json.dumps(own), "utf-8")
+    res = CliRunner().invoke(app, ["show", str(tmp_path / "own")])
+    assert res.exit_code == 0, res.output
+    assert "Table 1" in res.output and "multi-fidelity" not in res.output and "paper" not in res.output
+    assert f"{s['init_time']['D']:.3g} [" in res.output
