@@ -247,6 +247,38 @@ def test_cost_map_markers_are_named_outside_the_axes(results):
     assert legend.get_window_extent().y1 <= box.y0 + 1.0  # below the axes, not over them
 
 
+
+
+def _marked(ax) -> list[str]:
+    """Labels of ``ax``'s visible lines drawn with markers."""
+    return [ln.get_label() for ln in ax.get_lines()
+            if ln.get_visible() and ln.get_marker() not in (None, "None", "", " ")]
+
+
+def test_no_legend_covers_a_marker(results):
+    # issue 14: labels must never cover the markers they name. Where markers are drawn their
+    # positions are data (any corner, whatever "best" finds), so a legend sits inside an axes
+    # only over unmarked lines, and a figure legend lies outside every axes. (The road PSD's
+    # log-bin average and the robustness plot's designs were hidden under legends inside.)
+    import matplotlib as mpl
+
+    from robustmbs.study import _figures
+
+    r = _figures._Results(*_figures.load_results(results[0]))
+    with mpl.rc_context(_figures._RC):
+        for spec in _figures._SPECS:
+            fig, _ = spec.draw(r)
+            fig.draw_without_rendering()
+            for ax in fig.axes:
+                if ax.get_legend() is not None:
+                    assert not _marked(ax), (spec.name, ax.get_title(), _marked(ax))
+            for legend in fig.legends:
+                lb = legend.get_window_extent()
+                for ax in fig.axes:
+                    b = ax.get_window_extent()
+                    assert lb.y1 <= b.y0 + 1.0 or lb.y0 >= b.y1 - 1.0 or lb.x1 <= b.x0 + 1.0 or lb.x0 >= b.x1 - 1.0, \
+                        (spec.name, ax.get_title())
+
 def test_names_come_from_the_case(tmp_path):
     # a user's case: three design variables, one component, no paper: names from summary["case"]
     write_results(tmp_path, keep=("G_init",))

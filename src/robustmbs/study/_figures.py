@@ -23,6 +23,7 @@ from typing import Any
 import matplotlib as mpl
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
@@ -293,7 +294,8 @@ def _fig2_road_psd(r: _Results) -> tuple[Figure, str]:
     ax.set_ylabel(f"one-sided PSD [{r.units('road_psd_target', 'm$^2$/Hz')}]")
     speed = "" if V is None else f" at V = {V:.3g} m/s"
     ax.set_title(f"Road elevation PSD (front-left track){speed}")
-    ax.legend(loc="lower left")
+    # below the axes: inside, it covered the log-bin average's markers below the band
+    fig.legend(loc="outside lower center", ncols=2)
     cap = (f"PSD of the front-left road track{speed}: the periodogram of one synthesised realisation "
            "(raw, and averaged in log-spaced bins) against the ISO 8608 target it is synthesised from; "
            "the shaded band is where the target is non-zero (cf. the paper's Fig. 2).")
@@ -435,6 +437,11 @@ def _map_field(r: _Results, name: str, dims: tuple[str, str], d3: np.ndarray, d5
     return z
 
 
+#: A map whose largest value exceeds its smallest (positive) one this many times is coloured on
+#: a log scale.
+_LOG_SPAN = 10.0
+
+
 def _filled_map(fig: Figure, ax: Any, d3: np.ndarray, d5: np.ndarray, z: np.ndarray, label: str,
                 r: _Results) -> None:
     zm = np.ma.masked_invalid(z.T)  # contourf wants [y, x]
@@ -442,13 +449,26 @@ def _filled_map(fig: Figure, ax: Any, d3: np.ndarray, d5: np.ndarray, z: np.ndar
         raise _Skip("the cost map holds no finite value")
     lo, hi = float(zm.min()), float(zm.max())
     ax.grid(False)  # grid lines over filled contours read as contour lines
-    if hi > lo:
+    log = lo > 0 and hi > _LOG_SPAN * lo
+    if log:
+        # a cost spanning more than a decade: geometric levels, or the valley around the optimum
+        # (the part a designer reads) is one colour under a few high corners (the reference
+        # map: D from 0.44 to 10, its linear levels 0.5 apart)
+        levels = np.geomspace(lo, hi, 21)
+        cs = ax.contourf(d3, d5, zm, levels=levels, cmap="viridis", norm=LogNorm(lo, hi))
+        ax.contour(d3, d5, zm, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.5)
+    elif hi > lo:
         levels = MaxNLocator(nbins=20).tick_values(lo, hi)  # round level values label the colour bar
         cs = ax.contourf(d3, d5, zm, levels=levels, cmap="viridis")
         ax.contour(d3, d5, zm, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.5)
     else:  # a flat map has no contour levels
         cs = ax.pcolormesh(d3, d5, zm, cmap="viridis", shading="nearest")
-    fig.colorbar(cs, ax=ax, label=label)
+    cb = fig.colorbar(cs, ax=ax, label=label)
+    if log:  # round 1-2-5 values label the log colour bar (the levels themselves are not round)
+        decades = 10.0 ** np.arange(np.floor(np.log10(lo)), np.ceil(np.log10(hi)) + 1)
+        ticks = [t for t in np.outer(decades, (1.0, 2.0, 5.0)).ravel() if lo <= t <= hi]
+        cb.set_ticks(ticks, labels=[f"{t:g}" for t in ticks])
+        cb.ax.minorticks_off()
     dv = design_variables(r.summary)
     ax.set_xlabel(_label(dv[0]))
     ax.set_ylabel(_label(dv[1]))
@@ -690,7 +710,6 @@ def _fig_robustness(r: _Results) -> tuple[Figure, str]:
     units = {v["units"] for v in dvars}
     a0.set_ylabel(f"optimal design [{_tex_units(units.pop()) if len(units) == 1 else 'own units'}]")
     a0.set_title("Optimum d_opt vs uncertainty level")
-    a0.legend(loc="best")
     errs = _err(r, "rob_D_opt", ldim, D)
     a1.errorbar(lev, D, yerr=errs, fmt="o-", color="tab:red", capsize=3, ms=4,
                 label="D(d_opt at that level), 95 % CI")
@@ -704,7 +723,10 @@ def _fig_robustness(r: _Results) -> tuple[Figure, str]:
     a1.set_xlabel("uncertainty level [-] (x nominal dispersion)")
     a1.set_ylabel(f"cost D [{r.units('rob_D_opt', 'm$^2$/s$^4$')}]")
     a1.set_title("Cost at the optimum vs level")
-    a1.legend(loc="best")
+    # one legend for both panels, below them: inside, "best" still covered a design's marker
+    h0, l0 = a0.get_legend_handles_labels()
+    h1, l1 = a1.get_legend_handles_labels()
+    fig.legend(h0 + h1, l0 + l1, loc="outside lower center", ncols=3)
     cap = ("Robustness of the optimum to the level of uncertainty (every dispersion scaled by the level): "
            "the optimal design at each level (left), and the cost there with its 95 % confidence interval, "
            f"beside the cost of the level-{ref_level:g} optimum evaluated at each level (right).")

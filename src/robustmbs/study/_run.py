@@ -827,7 +827,8 @@ def _dataset(case, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G
     G_time = np.where(ok_time[:, None, None], G_time, np.nan)
     tmean = np.nanmean(psd_time, axis=0) if psd_time.shape[0] else np.full((2, n_g, acc_f.size), np.nan)
     units = [o.units for o in case.outputs]
-    pu = {"units": "(component units)^2/Hz"}
+    # the components' own unit where they share one: Fig. 4's axis reads "(m/s^2)^2/Hz"
+    pu = {"units": f"({units[0]})^2/Hz" if len(set(units)) == 1 else "(component units)^2/Hz"}
     data: dict[str, tuple] = {
         "road_t": (("t_road",), road["t"], {"units": "s", "long_name": "time"}),
         "road_z": (("t_road",), road["z"], {"units": "m", "long_name": f"input {road['input']}, sample 0"}),
