@@ -161,3 +161,33 @@ def test_bad_input_names_argument_and_value(tmp_path):
     (tmp_path / "summary.json").write_text("[1, 2]")
     with pytest.raises(InputError, match=r"summary.json must hold a JSON object, got list"):
         write_report(tmp_path)
+
+
+def test_budget_shows_the_records_that_ran_not_unset_overrides(tmp_path):
+    # the budget's time_duration, time_dt and time_transient are overrides of [time]; unset, they
+    # read "n/a" beside time_record (the records the stage ran: 100 s at 1/512 s)
+    from robustmbs.study._report import _section_budget
+
+    budget = {"time_samples": 16, "time_duration": None, "time_dt": None, "time_transient": None,
+              "time_record": {"duration": 100.0, "dt": 0.001953125, "transient": 5.0}, "replicates": None}
+    text = html.unescape(_section_budget({"budget": budget}))
+    assert "time_record" in text and "100" in text and "0.00195312" in text
+    for key in ("time_duration", "time_dt", "time_transient"):
+        assert key not in text, key
+    assert "replicates" in text  # other unset entries stay, as n/a
+    set_ = html.unescape(_section_budget({"budget": {**budget, "time_duration": 20.0}}))
+    assert "time_duration" in set_ and "time_dt" not in set_
+
+
+def test_lists_of_mappings_are_nested_tables_not_python_reprs():
+    # a case's design variables and performance components, as one line of Python reprs, made
+    # the configuration table wide enough to push its values (the seed's among them) off the page
+    from robustmbs.study._report import _kv
+
+    page = _kv({"seed": 7, "design": {"variables": [{"name": "d3", "init": 2217.0, "targets": [
+        {"element": "suspension_*", "component": 2}]}, {"name": "d5", "init": 318.0}]},
+        "deep": {"a": {"b": {"c": {"d": 1, "e": None}}}}})
+    text = html.unescape(page)
+    assert "{'" not in text and "None" not in text
+    assert text.count("<table") == 1 + 1 + 2 + 1 + 3  # root, design, each variable, d3's target, deep a-b-c
+    assert "suspension_*" in text and "{d: 1, e: n/a}" in text

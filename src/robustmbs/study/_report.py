@@ -52,7 +52,8 @@ h2 { font-size: 1.2rem; margin-top: 2.2rem; border-bottom: 1px solid #ccc; paddi
 h3 { font-size: 1.0rem; margin-top: 1.4rem; }
 p.sub { color: #555; margin-top: 0; }
 table { border-collapse: collapse; margin: 0.6rem 0 1rem 0; font-size: 0.88rem; }
-th, td { border: 1px solid #d0d0d0; padding: 0.25rem 0.55rem; text-align: left; vertical-align: top; }
+th, td { border: 1px solid #d0d0d0; padding: 0.25rem 0.55rem; text-align: left; vertical-align: top;
+         overflow-wrap: anywhere; }
 th { background: #f2f4f7; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 table.kv td:first-child { color: #444; white-space: nowrap; }
@@ -211,6 +212,8 @@ def _value(x: Any) -> str:
         if len(x) > 12:
             return f"[{', '.join(_value(v) for v in x[:12])}, ... ({len(x)} values)]"
         return "[" + ", ".join(_value(v) for v in x) + "]"
+    if isinstance(x, Mapping):  # deeper than _kv nests: "{key: value, ...}" in the same words
+        return "{" + ", ".join(f"{k}: {_value(v)}" for k, v in x.items()) + "}"
     return str(x)
 
 
@@ -234,13 +237,18 @@ def _looks_numeric(s: str) -> bool:
 
 
 def _kv(mapping: Any, *, depth: int = 0) -> str:
-    """A mapping as a two-column table, nested mappings as nested tables."""
+    """A mapping as a two-column table, nested mappings (and lists of them: a case's design
+    variables, its performance components) as nested tables."""
     if not isinstance(mapping, Mapping) or not mapping:
         return f"<p class='note'>{_e(_value(mapping)) if mapping not in (None, {}) else 'not reported'}</p>"
     rows = []
     for k, v in mapping.items():
         if isinstance(v, Mapping) and depth < 3:
             rows.append((str(k), _Html(_kv(v, depth=depth + 1))))
+        elif (isinstance(v, (list, tuple)) and v and all(isinstance(x, Mapping) for x in v) and depth < 3):
+            # one nested table per item: as text, a list of mappings was one line of Python
+            # reprs wide enough to push every value of the table out of the page
+            rows.append((str(k), _Html("".join(_kv(x, depth=depth + 1) for x in v))))
         else:
             rows.append((str(k), _value(v)))
     return _table(("item", "value"), rows, cls="kv")
@@ -410,8 +418,14 @@ def _sampler(col: Mapping[str, Any]) -> str:
 
 
 def _section_budget(s: Mapping[str, Any]) -> str:
-    out = ["<p class='note'>What each stage spent (samples, grid, records), as the runner reports it.</p>",
-           _kv(s.get("budget"))]
+    budget = s.get("budget")
+    if isinstance(budget, Mapping) and isinstance(budget.get("time_record"), Mapping):
+        # the budget's own time_* overrides, unset, read "n/a" beside the record that ran (the
+        # [time] table's values): time_record alone says what the time-domain stage used
+        budget = {k: v for k, v in budget.items()
+                  if not (k in ("time_duration", "time_dt", "time_transient") and v is None)}
+    out = ["<p class='note'>What each stage spent (samples, grid, records), as the runner reports it; "
+           "time_record: the time-domain stage's records.</p>", _kv(budget)]
     if isinstance(s.get("optimisation"), Mapping):
         out.append("<h3>Optimisation</h3>")
         out.append(_kv(s["optimisation"]))
