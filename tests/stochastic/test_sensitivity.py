@@ -89,6 +89,27 @@ def test_linear_model_groups_have_the_closed_form_indices():
     np.testing.assert_allclose(s.total.value, truth, atol=max(4 * float(np.max(s.total.stderr)), 5e-3))
 
 
+
+def test_indices_do_not_depend_on_the_outputs_mean():
+    # A ride-comfort G is 0.42 +- 0.03: |mean| / sd ~ 13. Saltelli's first-order estimator on
+    # the raw outputs has a variance that grows with mean^2 / V (the default study's first-order
+    # index of the body was 2.1 [-1.7, 6.0] at N = 64); centred, the indices are those of the
+    # zero-mean output to round-off, and the closed form S = (1/5, 4/5) lies within 4 of
+    # their standard errors, which stay those of the zero-mean output.
+    d = pick_freeze_germs(256, {"x1": [0], "x2": [1]}, n_germs=2, seed=4)
+
+    def f(u):
+        return np.asarray(u)[..., 0] + 2.0 * np.asarray(u)[..., 1]
+
+    s0 = sobol_indices(f(d.A), f(d.B), f(d.AB))
+    shift = 30.0  # mean 31.5 against sd 0.65: a ratio of 48
+    s1 = sobol_indices(f(d.A) + shift, f(d.B) + shift, f(d.AB) + shift)
+    np.testing.assert_allclose(s1.first.value, s0.first.value, atol=1e-9)
+    np.testing.assert_allclose(s1.first.stderr, s0.first.stderr, atol=1e-9)
+    np.testing.assert_allclose(s1.total.value, s0.total.value, atol=1e-9)
+    assert np.all(np.abs(s1.first.value - [0.2, 0.8]) < 4 * s1.first.stderr)
+    assert np.all(s1.first.stderr < 0.1)  # on the raw outputs: 1.8 and 3.7 here
+
 def test_vector_outputs_are_separate_components():
     d = pick_freeze_germs(4000, {"x1": [0], "x2": [1]}, n_germs=2, seed=1)
 
@@ -136,14 +157,16 @@ def test_constant_output_has_nan_indices_and_bad_input_is_refused():
 
 def test_against_salib_when_installed():
     # SALib (not a dependency) computes the same Saltelli first-order and Jansen total
-    # estimators on the same matrices: agreement to rounding.
+    # estimators: SALib.analyze.sobol normalises the outputs by the mean and standard deviation
+    # of all of them, ``Y = (Y - Y.mean()) / Y.std()``, then applies first_order and
+    # total_order. Its estimator functions are called here on that normalisation (its
+    # analyze() itself fails with recent pandas in SALib 1.5.1): agreement to rounding.
     salib = pytest.importorskip("SALib.analyze.sobol")
     d = pick_freeze_germs(1024, {"x1": [0], "x2": [1], "x3": [2]}, n_germs=3, seed=2)
     fA, fB, fAB = ishigami(d.A), ishigami(d.B), ishigami(d.AB)
     s = sobol_indices(fA, fB, fAB)
-    Y = np.concatenate([np.stack([fA, *fAB, fB], axis=1)]).reshape(-1)
-    problem = {"num_vars": 3, "names": ["x1", "x2", "x3"], "bounds": [[0, 1]] * 3}
-    ref = salib.analyze(problem, Y, calc_second_order=False, print_to_console=False)
-    # SALib normalises by the variance of [f_A, f_B] with ddof 0, as here.
-    np.testing.assert_allclose(s.first.value, ref["S1"], rtol=1e-10)
-    np.testing.assert_allclose(s.total.value, ref["ST"], rtol=1e-10)
+    Y = np.concatenate([fA, fAB.ravel(), fB])
+    m, sd = Y.mean(), Y.std()
+    A, B, AB = (fA - m) / sd, (fB - m) / sd, (fAB - m) / sd
+    np.testing.assert_allclose(s.first.value, [salib.first_order(A, AB[g], B) for g in range(3)], rtol=1e-10)
+    np.testing.assert_allclose(s.total.value, [salib.total_order(A, AB[g], B) for g in range(3)], rtol=1e-10)

@@ -191,3 +191,19 @@ def test_lists_of_mappings_are_nested_tables_not_python_reprs():
     assert "{'" not in text and "None" not in text
     assert text.count("<table") == 1 + 1 + 2 + 1 + 3  # root, design, each variable, d3's target, deep a-b-c
     assert "suspension_*" in text and "{d: 1, e: n/a}" in text
+
+
+def test_sensitivity_section_lists_each_components_indices_by_total():
+    from robustmbs.study._report import _section_sensitivity
+
+    sens = {"design": [532.2, 586.2], "n": 64, "n_failed": 0, "method": "Saltelli (2010) first-order",
+            "indices": {"G1": {"seat_fl": {"first": 0.25, "first_ci": [0.1, 0.4], "total": 0.3,
+                                           "total_ci": [0.2, 0.4]},
+                               "body": {"first": 0.6, "first_ci": [0.45, 0.75], "total": 0.69,
+                                        "total_ci": [0.45, 0.93]}},
+                        "D": {"body": {"first": 0.7, "first_ci": [0.5, 0.9], "total": 0.73, "total_ci": [0.49, 0.97]}}}}
+    text = html.unescape(_section_sensitivity({"sensitivity": sens}))
+    assert "(532, 586) N s/m" in text and "64 pick-freeze rows" in text
+    assert text.index("body") < text.index("seat_fl")  # by total index, largest first
+    assert "[0.450, 0.930]" in text and "0.690" in text and "robust cost's integrand" in text
+    assert "did not run" in _section_sensitivity({"sensitivity": None})

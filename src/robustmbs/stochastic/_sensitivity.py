@@ -268,12 +268,18 @@ def sobol_indices(
     With ``V`` the variance of the ``2N`` outputs of ``A`` and ``B`` (divisor ``2N``),
     Saltelli et al.'s first-order estimator [1]_ and Jansen's total one [2]_ are
 
-    .. math:: S_g = \\frac{1}{N V} \\sum_j f(B)_j \\big(f(AB_g)_j - f(A)_j\\big), \\qquad
-              T_g = \\frac{1}{2 N V} \\sum_j \\big(f(A)_j - f(AB_g)_j\\big)^2 .
+    .. math:: S_g = \\frac{1}{N V} \\sum_j \\big(f(B)_j - f_0\\big) \\big(f(AB_g)_j - f(A)_j\\big), \\qquad
+              T_g = \\frac{1}{2 N V} \\sum_j \\big(f(A)_j - f(AB_g)_j\\big)^2 ,
 
+    with ``f0`` the mean of all ``N (2 + n_groups)`` outputs: centring the first-order
+    estimator keeps it consistent (``E f(AB_g) = E f(A)``) and takes away the part of its
+    variance that grows with the output's mean (without it, an output of mean 0.42 and
+    standard deviation 0.03 gave a first-order index of 2.1 [-1.7, 6.0] at N = 64); the
+    indices are then invariant to adding a constant to the output, as SALib's centred ones.
     Each is a ratio of means over the independent rows ``j``, so the delta method gives its
     standard error from the rows' influence values ``psi_j = (a_j - abar) / V - S (v_j -
-    V) / V`` (``a_j`` the summand, ``v_j = ((f(A)_j - fbar)^2 + (f(B)_j - fbar)^2) / 2``),
+    V) / V`` (``a_j`` the summand, ``v_j = ((f(A)_j - fbar)^2 + (f(B)_j - fbar)^2) / 2``, ``fbar``
+    the mean of the ``2N`` outputs of ``A`` and ``B``),
     ``se = sd(psi) / sqrt(N)``, and the interval is ``S -/+ z se`` (a normal quantile: the
     estimates are asymptotically normal; a bound may pass 0 or 1 when an index is near
     them). A constant output (``V = 0``) has no indices: NaN. Coverage:
@@ -329,7 +335,13 @@ def sobol_indices(
         bad = ~(V > 0.0)
         return np.where(bad, np.nan, s), np.where(bad, np.nan, se)
 
-    s1, se1 = ratio(b[None] * (ab - a[None]))
+    # centred: the summand's spread grows with the output's mean (f(B) ~ mean +- sd multiplies a
+    # difference ~ sd), so an output with |mean| >> sd (a ride-comfort G of 0.42 +- 0.03: a
+    # ratio of 13) made first-order indices of 2.1 [-1.7, 6.0] at N = 64. Any constant keeps
+    # the estimator consistent (E f(AB_g) = E f(A)); the grand mean of all N (2 + k) outputs
+    # is SALib's centre too, and makes the indices invariant to a shift of the output.
+    centre = (a.sum(axis=0) + b.sum(axis=0) + ab.sum(axis=(0, 1))) / (n * (2 + k))
+    s1, se1 = ratio((b - centre)[None] * (ab - a[None]))
     st, set_ = ratio(0.5 * (a[None] - ab) ** 2)
 
     def est(v: FloatArray, se: FloatArray) -> Estimate:

@@ -599,6 +599,30 @@ def _section_robustness(s: Mapping[str, Any], ds: Any) -> str:
             "optimum at that level, minus the cost of that level's own optimum.</p>")
 
 
+
+def _section_sensitivity(s: Mapping[str, Any]) -> str:
+    """The Sobol indices of every component and of D at the design they were computed at."""
+    sens = s.get("sensitivity")
+    if not isinstance(sens, Mapping) or not isinstance(sens.get("indices"), Mapping) or not sens["indices"]:
+        return "<p class='note'>The study did not run the sensitivity analysis (budget.sensitivity_samples = 0).</p>"
+    units = design_variables(s)[0]["units"] if design_variables(s) else ""
+    out = [f"<p class='note'>Sobol indices at d = {_e(_design(sens.get('design'), units))} from "
+           f"{_e(_value(sens.get('n')))} pick-freeze rows ({_e(_value(sens.get('n_failed', 0)))} failed; "
+           f"{_e(str(sens.get('method', '')))}): the share of each component's variance due to a group of "
+           "uncertain inputs alone (first-order) and with its interactions (total). An index whose "
+           "interval is wide is not resolved by this many rows: raise budget.sensitivity_samples.</p>"]
+    for name, groups in sens["indices"].items():
+        if not isinstance(groups, Mapping):
+            continue
+        rows = []
+        for g, e in sorted(groups.items(), key=lambda kv: -(_float(kv[1].get("total")) or 0.0)):
+            rows.append((str(g), _num(e.get("first")), _ci(e.get("first_ci")), _num(e.get("total")),
+                         _ci(e.get("total_ci"))))
+        title = f"{name} (the robust cost's integrand)" if name == "D" else str(name)
+        out.append(f"<h3>{_e(title)}</h3>")
+        out.append(_table(("group", "first-order", "95 % CI", "total", "95 % CI"), rows))
+    return "".join(out)
+
 def _section_timings(s: Mapping[str, Any]) -> str:
     t = s.get("timings_s")
     if not isinstance(t, Mapping) or not t:
@@ -766,6 +790,7 @@ def write_report(out_dir: str | Path) -> Path:
         fold("Study settings", _section_settings(summary), anchor="settings"),
         fold("Budget and optimiser", _section_budget(summary), anchor="budget"),
         fold("Robustness to the level of uncertainty", _section_robustness(summary, ds), anchor="robustness"),
+        fold("Sensitivity: Sobol indices", _section_sensitivity(summary), anchor="sensitivity"),
         fold("Timings", _section_timings(summary), anchor="timings"),
         fold("Files and versions", _section_files(out, summary), anchor="files"),
     ]
