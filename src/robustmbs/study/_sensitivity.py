@@ -67,8 +67,8 @@ class Sensitivity:
         out["D"] = total
         return {"design": np.asarray(self.d).tolist(), "n": self.n, "groups": self.groups, "indices": out,
                 "n_failed": self.n_failed,
-                "method": "Saltelli (2010) first-order and Jansen (1999) total indices, delta-method 95 % "
-                          "intervals, frequency path"}
+                "method": "Saltelli (2010) first-order (centred outputs) and Jansen (1999) total indices, "
+                          "delta-method 95 % intervals, frequency path"}
 
 
 def _groups(case: Case, level: float) -> tuple[dict[str, np.ndarray], dict[str, list[str]], int]:
