@@ -107,7 +107,7 @@ def test_prismatic_driver_prescribes_the_slider_and_gives_its_force():
     model.add_force(mb.CartesianSpringDamper(model.ground, (1, 0, 0), bob, stiffness=100.0))
     for method in ("rk4", "rk4-numba"):
         # 0.5 s: the lift through its top (w t = 2 rad), where x'' and the force change most
-        res = mb.simulate(model, t_end=0.5, dt=1e-3, reactions=True, method=method)
+        res = mb.simulate(model, t_end=0.5, dt=2e-3, reactions=True, method=method)
         np.testing.assert_allclose(res.position("box")[:, 2], a * np.sin(w * res.t), atol=1e-10)
         force = mb.driving_effort(res, "lift")
         np.testing.assert_allclose(force, 3.0 * (9.81 - a * w * w * np.sin(w * res.t)),

@@ -109,7 +109,8 @@ def test_compiled_laws_and_loads_equal_numpy():
     push = mb.Signal(np.array([[0.0, 1.0, -1.0, 0.5, 0.0], [0.0, -2.0, 1.0, 0.0, 0.3]]), dt=0.1)
     p = model.assemble().parameters(2)
     p.set_body("hub", mass=[20.0, 23.0])
-    kw = {"t_end": 0.4, "dt": 1e-3, "params": p, "inputs": {"push": push}, "reactions": True}
+    # 200 steps of 2 ms: the numpy oracle's 400 of 1 ms took 8.5 s; round-off at any step
+    kw = {"t_end": 0.4, "dt": 2e-3, "params": p, "inputs": {"push": push}, "reactions": True}
     res_k = mb.simulate(model, method="rk4-numba", **kw)
     res_n = mb.simulate(model, method="rk4", **kw)
     assert res_k.stats["kernel"] == "numba", res_k.stats["kernel"]
@@ -117,7 +118,7 @@ def test_compiled_laws_and_loads_equal_numpy():
     for key in ("r", "v", "w", "a", "dw", "lambda"):
         assert _rel(res_k.data[key], res_n.data[key]) < 1e-9, key
     # the loads act: without them the hub moves otherwise
-    quiet = mb.simulate(_model(dampers=True, loads=False), method="rk4-numba", t_end=0.4, dt=1e-3)
+    quiet = mb.simulate(_model(dampers=True, loads=False), method="rk4-numba", t_end=0.4, dt=2e-3)
     assert np.max(np.abs(quiet.position("hub") - res_k.position("hub")[0])) > 1e-3
 
 

@@ -244,7 +244,9 @@ def test_pendulum_equals_numpy():
     p = asm.parameters(2)
     p.set_body("b", mass=[1.0, 1.7])
     p.set_element("spring", stiffness=[30.0, 10.0])
-    kw = dict(t_end=1.0, dt=1e-3, params=p, points={"tip": ("b", (2.0, 0.0, 0.1))},
+    # 300 steps of 2 ms (the numpy oracle's 1000 steps of 1 ms took 10 s): the arm still
+    # swings through 1.5 m, and the agreement is round-off at any length
+    kw = dict(t_end=0.6, dt=2e-3, params=p, points={"tip": ("b", (2.0, 0.0, 0.1))},
               reactions=True, projection_tol=1e-13)
     rk = mb.simulate(m, method="rk4-numba", **kw)
     _compare(rk, mb.simulate(m, method="rk4", **kw), 1e-9)
