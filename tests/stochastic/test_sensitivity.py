@@ -155,6 +155,28 @@ def test_constant_output_has_nan_indices_and_bad_input_is_refused():
         pick_freeze_germs(4, {"g": "x"}, n_germs=3, seed=0)
 
 
+def test_a_constant_component_has_nan_indices_whatever_its_value():
+    # A component that no uncertain input moves (a constant 0.1 in every row) has V = 0, but
+    # the mean of 64 copies of 0.1 is not 0.1 to the last bit: V came out 2e-34 > 0 and its
+    # indices 0, not NaN, beside a varying component whose indices must stay untouched.
+    d = pick_freeze_germs(64, {"x1": [0], "x2": [1]}, n_germs=2, seed=3)
+
+    def f(u):
+        u = np.asarray(u)
+        return np.stack([u[..., 0] + 2.0 * u[..., 1], np.full(u.shape[:-1], 0.1)], axis=-1)
+
+    s = sobol_indices(f(d.A), f(d.B), f(d.AB))
+    for e in (s.first, s.total):
+        assert np.all(np.isnan(e.value[:, 1])) and np.all(np.isnan(e.stderr[:, 1]))
+        assert np.all(np.isfinite(e.value[:, 0])) and np.all(np.isfinite(e.stderr[:, 0]))
+    assert s.variance[1] == 0.0 and s.variance[0] > 0.0
+    ref = sobol_indices(f(d.A)[:, 0], f(d.B)[:, 0], f(d.AB)[..., 0])
+    np.testing.assert_allclose(s.first.value[:, 0], ref.first.value, rtol=1e-12)
+    for c in (0.42, 1.0 / 3.0, 7.0, -2.5e3):  # any constant, scalar outputs too
+        one = np.full(64, c)
+        assert np.all(np.isnan(sobol_indices(one, one, np.stack([one, one])).first.value)), c
+
+
 def test_against_salib_when_installed():
     # SALib (not a dependency) computes the same Saltelli first-order and Jansen total
     # estimators: SALib.analyze.sobol normalises the outputs by the mean and standard deviation

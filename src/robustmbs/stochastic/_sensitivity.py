@@ -323,7 +323,10 @@ def sobol_indices(
     n = a.shape[0]
     fbar = 0.5 * (a.mean(axis=0) + b.mean(axis=0))
     v_j = 0.5 * ((a - fbar) ** 2 + (b - fbar) ** 2)
-    V = v_j.mean(axis=0)
+    # a constant output has V = 0 exactly, whatever its value: its mean is not the constant to
+    # the last bit (64 copies of 0.1 gave V = 2e-34 > 0 and indices 0 instead of NaN)
+    flat = np.all(a == a[0], axis=0) & np.all(b == a[0], axis=0)
+    V = np.where(flat, 0.0, v_j.mean(axis=0))
     z = float(stats.norm.ppf(0.5 + 0.5 * c))
 
     def ratio(summand: FloatArray) -> tuple[FloatArray, FloatArray]:
