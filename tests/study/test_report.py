@@ -207,3 +207,22 @@ def test_sensitivity_section_lists_each_components_indices_by_total():
     assert text.index("body") < text.index("seat_fl")  # by total index, largest first
     assert "[0.450, 0.930]" in text and "0.690" in text and "robust cost's integrand" in text
     assert "did not run" in _section_sensitivity({"sensitivity": None})
+
+
+def test_sensitivity_section_names_each_design_variable_in_its_own_units():
+    # a user's case: a stiffness [N/m] and a damping [N s/m]; the section put the first one's
+    # unit after the whole design, "(50000, 900) N/m". An entry that is not a mapping (a
+    # damaged file) is "n/a", not an AttributeError that loses the whole report
+    from robustmbs.study._report import _section_sensitivity
+
+    case = {"design_variables": [{"name": "k", "units": "N/m"}, {"name": "c", "units": "N s/m"}]}
+    sens = {"design": [5.0e4, 900.0], "n": 32,
+            "indices": {"G1": {"body": {"first": 0.5, "first_ci": [0.2, 0.8], "total": 0.6,
+                                        "total_ci": [0.3, 0.9]}, "seat": None}}}
+    text = html.unescape(_section_sensitivity({"case": case, "sensitivity": sens}))
+    assert ") N/m" not in text and ") N s/m" not in text
+    assert "d (k, c) = (50000, 900) from" in text
+    assert text.index("body") < text.index("seat") and "n/a" in text
+    same = {"design_variables": [{"name": "c1", "units": "N s/m"}, {"name": "c2", "units": "N s/m"}]}
+    text = html.unescape(_section_sensitivity({"case": same, "sensitivity": sens}))
+    assert "(c1, c2) = (50000, 900) N s/m" in text

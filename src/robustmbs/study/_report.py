@@ -199,7 +199,8 @@ def _design(d: Any, units: str = "N s/m") -> str:
 
 
 def _value(x: Any) -> str:
-    """Any JSON value as short text (a nested mapping is left to :func:`_kv`)."""
+    """Any JSON value as short text; a mapping as ``{key: value, ...}`` (where :func:`_kv`
+    nests no deeper table)."""
     if isinstance(x, bool):
         return "yes" if x else "no"
     if x is None:
@@ -599,14 +600,14 @@ def _section_robustness(s: Mapping[str, Any], ds: Any) -> str:
             "optimum at that level, minus the cost of that level's own optimum.</p>")
 
 
-
 def _section_sensitivity(s: Mapping[str, Any]) -> str:
     """The Sobol indices of every component and of D at the design they were computed at."""
     sens = s.get("sensitivity")
     if not isinstance(sens, Mapping) or not isinstance(sens.get("indices"), Mapping) or not sens["indices"]:
         return "<p class='note'>The study did not run the sensitivity analysis (budget.sensitivity_samples = 0).</p>"
-    units = design_variables(s)[0]["units"] if design_variables(s) else ""
-    out = [f"<p class='note'>Sobol indices at d = {_e(_design(sens.get('design'), units))} from "
+    # the design's own units where its variables share one (a stiffness beside a damping: none)
+    out = [f"<p class='note'>Sobol indices at d ({_e(_names(s))}) = "
+           f"{_e(_design(sens.get('design'), _dunits(s)).rstrip())} from "
            f"{_e(_value(sens.get('n')))} pick-freeze rows ({_e(_value(sens.get('n_failed', 0)))} failed; "
            f"{_e(str(sens.get('method', '')))}): the share of each component's variance due to a group of "
            "uncertain inputs alone (first-order) and with its interactions (total). An index whose "
@@ -615,13 +616,16 @@ def _section_sensitivity(s: Mapping[str, Any]) -> str:
         if not isinstance(groups, Mapping):
             continue
         rows = []
-        for g, e in sorted(groups.items(), key=lambda kv: -(_float(kv[1].get("total")) or 0.0)):
+        # an entry that is not a mapping (a damaged file) is a row of n/a, last
+        entries = {g: e if isinstance(e, Mapping) else {} for g, e in groups.items()}
+        for g, e in sorted(entries.items(), key=lambda kv: -(_float(kv[1].get("total")) or 0.0)):
             rows.append((str(g), _num(e.get("first")), _ci(e.get("first_ci")), _num(e.get("total")),
                          _ci(e.get("total_ci"))))
         title = f"{name} (the robust cost's integrand)" if name == "D" else str(name)
         out.append(f"<h3>{_e(title)}</h3>")
         out.append(_table(("group", "first-order", "95 % CI", "total", "95 % CI"), rows))
     return "".join(out)
+
 
 def _section_timings(s: Mapping[str, Any]) -> str:
     t = s.get("timings_s")
