@@ -8,6 +8,7 @@ the directory drawn once for this file, test_report.py and test_report_browser.p
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -412,3 +413,55 @@ def test_bad_input_names_argument_and_value(tmp_path):
         make_figures(tmp_path, formats=("png", "gif"))
     with pytest.raises(InputError, match=r"`formats` must be .*, got \(\)"):
         make_figures(tmp_path, formats=())
+
+
+def _map_colour_bar(z: np.ndarray):
+    """``_filled_map`` on a 15 x 12 grid of ``z``, laid out: (the map's norm, the colour bar's
+    labelled ticks, how many neighbouring tick labels overlap)."""
+    from types import SimpleNamespace
+
+    import matplotlib as mpl
+
+    from robustmbs.study import _figures
+
+    d3, d5 = np.linspace(500.0, 2500.0, 15), np.linspace(200.0, 1200.0, 12)
+    with mpl.rc_context(_figures._RC):
+        fig, axes = _figures._new_figure(ncols=2)  # the cost decomposition's panels, the narrower
+        _figures._filled_map(fig, axes[0], d3, d5, z, "D", SimpleNamespace(summary={}))
+        fig.draw_without_rendering()
+        labels = [t for t in fig.axes[-1].get_yticklabels() if t.get_text()]
+        boxes = [t.get_window_extent() for t in labels]
+        overlaps = sum(a.overlaps(b) for a, b in itertools.pairwise(boxes))
+        return axes[0].collections[0].norm, [t.get_text() for t in labels], overlaps
+
+
+@pytest.mark.parametrize("span", [1.5, 3.0, 9.0, 30.0])
+def test_cost_map_spanning_decades_is_log_coloured_with_round_readable_ticks(span):
+    # a D from 0.44 to 10 (the reference map) is read on a log scale; a bias² map whose minimum
+    # nears zero spans many decades, where 1-2-5 labels on every decade overlapped (30 of them
+    # over 10 decades, 19 pairs overlapping)
+    from matplotlib.colors import LogNorm
+
+    u = np.add.outer(np.linspace(-1.0, 1.0, 15) ** 2, np.linspace(-1.0, 1.0, 12) ** 2) / 2.0
+    z = 0.44 * 10.0 ** (span * u)
+    norm, labels, overlaps = _map_colour_bar(z)
+    assert isinstance(norm, LogNorm)
+    assert 2 <= len(labels) <= 10 and overlaps == 0, labels
+    values = [float(t) for t in labels]
+    assert all(z.min() <= v <= z.max() for v in values)
+    assert all(f"{v / 10.0 ** np.floor(np.log10(v)):.6g}" in ("1", "2", "5") for v in values), labels
+
+
+@pytest.mark.parametrize("case", ["zero", "negative", "nan", "one decade"])
+def test_cost_map_with_zeros_negatives_or_nan_is_linear(case):
+    # a log scale needs a positive minimum more than 10 times below the maximum; else linear
+    from matplotlib.colors import LogNorm
+
+    z = np.add.outer(np.linspace(0.0, 4.0, 15), np.linspace(0.0, 4.0, 12))  # 0 .. 8
+    z = {"zero": z, "negative": z - 2.0, "nan": np.where(z > 7.0, np.nan, z + 1.0),
+         "one decade": z + 1.0}[case]
+    norm, labels, overlaps = _map_colour_bar(z)
+    assert not isinstance(norm, LogNorm) and labels and overlaps == 0
+    with_nan = np.where(z > 6.0, np.nan, z + 0.01) if case == "zero" else None
+    if with_nan is not None:  # NaN beside a positive minimum 600 times below the maximum: log
+        assert isinstance(_map_colour_bar(with_nan)[0], LogNorm)

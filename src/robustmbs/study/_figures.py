@@ -442,6 +442,22 @@ def _map_field(r: _Results, name: str, dims: tuple[str, str], d3: np.ndarray, d5
 _LOG_SPAN = 10.0
 
 
+def _log_ticks(lo: float, hi: float, most: int = 8) -> list[float]:
+    """Round ticks in ``[lo, hi]`` for a log colour bar: 1-2-5 per decade over up to three
+    decades, else powers of ten, every few of them, at most about ``most`` ticks.
+
+    A cost whose minimum nears zero (the bias² map where the mean meets g*) spans many
+    decades: 1-2-5 over ten of them were 30 labels, overlapping on the colour bar.
+    """
+    e0, e1 = int(np.floor(np.log10(lo))), int(np.ceil(np.log10(hi)))
+    if e1 - e0 <= 3:
+        cand = np.outer(10.0 ** np.arange(e0, e1 + 1), (1.0, 2.0, 5.0)).ravel()
+    else:
+        step = max(1, -(-(e1 - e0 + 1) // most))  # ceil: every step-th decade
+        cand = 10.0 ** np.arange(e0 - e0 % step, e1 + 1, step)
+    return [float(t) for t in cand if lo <= t <= hi]
+
+
 def _filled_map(fig: Figure, ax: Any, d3: np.ndarray, d5: np.ndarray, z: np.ndarray, label: str,
                 r: _Results) -> None:
     zm = np.ma.masked_invalid(z.T)  # contourf wants [y, x]
@@ -464,9 +480,8 @@ def _filled_map(fig: Figure, ax: Any, d3: np.ndarray, d5: np.ndarray, z: np.ndar
     else:  # a flat map has no contour levels
         cs = ax.pcolormesh(d3, d5, zm, cmap="viridis", shading="nearest")
     cb = fig.colorbar(cs, ax=ax, label=label)
-    if log:  # round 1-2-5 values label the log colour bar (the levels themselves are not round)
-        decades = 10.0 ** np.arange(np.floor(np.log10(lo)), np.ceil(np.log10(hi)) + 1)
-        ticks = [t for t in np.outer(decades, (1.0, 2.0, 5.0)).ravel() if lo <= t <= hi]
+    if log:  # round values label the log colour bar (the levels themselves are not round)
+        ticks = _log_ticks(lo, hi)
         cb.set_ticks(ticks, labels=[f"{t:g}" for t in ticks])
         cb.ax.minorticks_off()
     dv = design_variables(r.summary)
