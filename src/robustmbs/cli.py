@@ -516,7 +516,15 @@ def show(
     for key in ("init_mf", "opt_mf", "paper"):  # absent, not None, in a summary.json without them
         if data.get(key) is None:
             data.pop(key, None)
-    _out.print(_table1(data, out))
+    try:
+        table = _table1(data, out)
+    except (KeyError, IndexError, TypeError) as err:
+        # load_summary checks the top-level fields only; a block of another version's summary
+        # lacking a statistic is one message, not a traceback (the JSON needs none of them)
+        _fail(InputError(f"{out / 'summary.json'} has no Table 1 of this version of robustmbs (missing or "
+                         f"malformed: {err}); `robustmbs show --json` prints its designs and statistics"))
+        return
+    _out.print(table)
 
 
 def main() -> None:

@@ -207,3 +207,29 @@ def test_show_prints_table1_and_json_on_request(study_dir, tmp_path):
     assert res.exit_code == 0, res.output
     assert "Table 1" in res.output and "multi-fidelity" not in res.output and "paper" not in res.output
     assert f"{s['init_time']['D']:.3g} [" in res.output
+
+
+def test_table1_shows_an_interval_a_path_could_not_estimate_as_na(study_dir, tmp_path):
+    """One verification sample left of two (the other failed) has no interval: NaN, written as
+    null in summary.json. table1.md, the command's Table 1 and ``show`` then failed on
+    formatting None (the study after writing summary.json, with a traceback); "n/a" instead.
+    A summary whose blocks lack a key (another version's) is one message, no traceback."""
+    from robustmbs.study._run import table_rows
+
+    s = json.loads((study_dir / "out" / "summary.json").read_text("utf-8"))
+    s["init_time"]["var_G_ci"][0] = [None, None]
+    s["init_time"]["D_ci"] = [None, None]
+    s["opt_time"]["mean_G"][1] = None
+    rows = {r[0]: r for r in table_rows(s)}
+    var_g1 = next(r for k, r in rows.items() if k.startswith("var "))
+    assert var_g1[3].endswith("[n/a, n/a]") and rows["D"][3].endswith("[n/a, n/a]")
+    (tmp_path / "na").mkdir()
+    (tmp_path / "na" / "summary.json").write_text(json.dumps(s), "utf-8")
+    res = CliRunner().invoke(app, ["show", str(tmp_path / "na")])
+    assert res.exit_code == 0, res.output
+    assert "[n/a, n/a]" in res.output
+    del s["init_time"]["var_G_ci"]
+    (tmp_path / "na" / "summary.json").write_text(json.dumps(s), "utf-8")
+    res = CliRunner().invoke(app, ["show", str(tmp_path / "na")])
+    assert res.exit_code == 2 and "var_G_ci" in res.output and "--json" in res.output, res.output
+    assert res.exception is None or isinstance(res.exception, SystemExit)

@@ -984,8 +984,14 @@ def _cost_units(case: Case) -> str:
     return "sum of weight x (component units)^2"
 
 
-def _fmt(v: float, ci: list[float]) -> str:
-    return f"{v:.3g} [{ci[0]:.3g}, {ci[1]:.3g}]"
+def _fmt(v: float | None, ci: list[float | None]) -> str:
+    """'0.83 [0.82, 0.841]'; "n/a" for what a path could not estimate (NaN in the study, null in
+    summary.json: an interval from one valid verification sample)."""
+
+    def g(x: float | None) -> str:
+        return "n/a" if x is None or not math.isfinite(x) else f"{x:.3g}"
+
+    return f"{g(v)} [{g(ci[0])}, {g(ci[1])}]"
 
 
 def table_rows(summary: dict) -> list[list[str]]:
