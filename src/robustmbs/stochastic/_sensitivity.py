@@ -280,9 +280,11 @@ def sobol_indices(
     standard error from the rows' influence values ``psi_j = (a_j - abar) / V - S (v_j -
     V) / V`` (``a_j`` the summand, ``v_j = ((f(A)_j - fbar)^2 + (f(B)_j - fbar)^2) / 2``, ``fbar``
     the mean of the ``2N`` outputs of ``A`` and ``B``),
-    ``se = sd(psi) / sqrt(N)``, and the interval is ``S -/+ z se`` (a normal quantile: the
-    estimates are asymptotically normal; a bound may pass 0 or 1 when an index is near
-    them). A constant output (``V = 0``) has no indices: NaN. Coverage:
+    ``se = sd(psi) / sqrt(N)`` (the estimated centres ``f0`` and ``fbar`` add no term to ``psi``:
+    the summands' derivatives in them have means ``-E(f(AB_g) - f(A)) = 0`` and
+    ``-E(f - E f) = 0``, so they move the estimates by O(1/N) only), and the interval is
+    ``S -/+ z se`` (a normal quantile: the estimates are asymptotically normal; a bound may
+    pass 0 or 1 when an index is near them). A constant output (``V = 0``) has no indices: NaN. Coverage:
     benchmarks/bench_coverage.py (Ishigami function).
 
     References
