@@ -280,6 +280,33 @@ def test_no_legend_covers_a_marker(results):
                     assert lb.y1 <= b.y0 + 1.0 or lb.y0 >= b.y1 - 1.0 or lb.x1 <= b.x0 + 1.0 or lb.x0 >= b.x1 - 1.0, \
                         (spec.name, ax.get_title())
 
+
+def test_input_psd_of_a_psd_excitation_names_no_road(tmp_path):
+    # a case with tabulated input PSDs (no speed): no ISO 8608 class, band, road or spatial axis
+    write_results(tmp_path, keep=("road_f", "road_psd_target", "road_psd_estimate", "road_z", "road_t"))
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary["V"] = None
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    with xr.open_dataset(tmp_path / "study.nc", engine="scipy") as ds:
+        ds = ds.load()
+    ds.attrs.pop("V", None)
+    ds["road_z"].attrs["long_name"] = "input shaker, sample 0"
+    (tmp_path / "study.nc").unlink()
+    ds.to_netcdf(tmp_path / "study.nc", engine="scipy")
+    import matplotlib as mpl
+
+    from robustmbs.study import _figures
+
+    r = _figures._Results(*_figures.load_results(tmp_path))
+    with mpl.rc_context(_figures._RC):
+        fig, cap = _figures._fig2_road_psd(r)
+    ax = fig.axes[0]
+    words = " ".join([ax.get_title(), ax.get_xlabel(), cap, *(t.get_text() for t in fig.legends[0].get_texts())])
+    assert "ISO 8608" not in words and "road" not in words.lower() and "Fig. 2" not in cap
+    assert ax.get_title() == "PSD of the input shaker" and ax.get_xlabel() == "frequency f [Hz]"
+    assert len(fig.axes) == 1  # no spatial-frequency axis
+    assert "against the case's input PSD it is synthesised from" in cap
+
 def test_names_come_from_the_case(tmp_path):
     # a user's case: three design variables, one component, no paper: names from summary["case"]
     write_results(tmp_path, keep=("G_init",))

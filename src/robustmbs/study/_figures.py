@@ -274,31 +274,42 @@ def _fig2_road_psd(r: _Results) -> tuple[Figure, str]:
     est = r.var("road_psd_estimate", (r.dim("road_f"),))
     _same_length("road_f", f, "road_psd_target", target)
     _same_length("road_f", f, "road_psd_estimate", est)
+    # an ISO 8608 road has a speed; a case's tabulated input PSD has none, and neither its
+    # road, its class nor a spatial frequency
+    V = r.speed()
+    source = "ISO 8608 class PSD" if V is not None else "case's input PSD"
     fig, ax = _new_figure()
     fe, se = _positive(f, est)
     ax.loglog(fe, se, color="0.65", lw=0.5, label="periodogram of one realisation")
     fb, sb = _log_bin_mean(f, est)
     ax.loglog(fb, sb, color="tab:blue", lw=1.4, marker="o", ms=2.5, label="periodogram, log-bin average")
     ft, st = _positive(f, target)
-    ax.loglog(ft, st, color="k", lw=1.6, ls="--", label="target: ISO 8608 class PSD")
+    ax.loglog(ft, st, color="k", lw=1.6, ls="--", label=f"target: {source}" if V is not None else
+              f"target: the {source}")
     if ft.size:
         ax.axvspan(ft[0], ft[-1], color="tab:green", alpha=0.08, lw=0,
-                   label=f"ISO 8608 band [{ft[0]:.3g}, {ft[-1]:.3g}] Hz")
+                   label=f"{'ISO 8608 band' if V is not None else 'band of the target'} [{ft[0]:.3g}, {ft[-1]:.3g}] Hz")
         # outside the band the estimate is rounding noise (~1e-35): frame the target instead
         ax.set_ylim(float(st.min()) * 1e-2, float(st.max()) * 1e2)
-    V = r.speed()
     if V is not None:
         top = ax.secondary_xaxis("top", functions=(lambda x, V=V: x / V, lambda n, V=V: n * V))
         top.set_xlabel("spatial frequency n [cycle/m]")
-    ax.set_xlabel("temporal frequency f = n V [Hz]")
+        ax.set_xlabel("temporal frequency f = n V [Hz]")
+        what = "the front-left road track"
+        ax.set_title(f"Road elevation PSD (front-left track) at V = {V:.3g} m/s")
+    else:
+        ax.set_xlabel("frequency f [Hz]")
+        name = re.match(r"input (.+), sample 0$", str(r.ds["road_z"].attrs.get("long_name", ""))) \
+            if r.has("road_z") else None
+        what = f"the input {name.group(1)}" if name else "the first input"
+        ax.set_title(f"PSD of {what}")
     ax.set_ylabel(f"one-sided PSD [{r.units('road_psd_target', 'm$^2$/Hz')}]")
-    speed = "" if V is None else f" at V = {V:.3g} m/s"
-    ax.set_title(f"Road elevation PSD (front-left track){speed}")
     # below the axes: inside, it covered the log-bin average's markers below the band
     fig.legend(loc="outside lower center", ncols=2)
-    cap = (f"PSD of the front-left road track{speed}: the periodogram of one synthesised realisation "
-           "(raw, and averaged in log-spaced bins) against the ISO 8608 target it is synthesised from; "
-           "the shaded band is where the target is non-zero (cf. the paper's Fig. 2).")
+    speed = "" if V is None else f" at V = {V:.3g} m/s"
+    cap = (f"PSD of {what}{speed}: the periodogram of one synthesised realisation (raw, and averaged "
+           f"in log-spaced bins) against the {source} it is synthesised from; the shaded band is where the "
+           "target is non-zero" + (" (cf. the paper's Fig. 2)." if V is not None else "."))
     return fig, cap
 
 
