@@ -94,6 +94,8 @@ def test_help_shows_every_help_string_whole(path, command):
         texts.append(command.help.split("\n\n")[0])
     for text in texts:
         assert _flat(text) in shown, f"`robustmbs {' '.join(path)} --help` lost text of {text!r}"
+    # the docstrings' reST markup is not the terminal's: no ``literal`` or :func: role shown as is
+    assert "``" not in shown and not re.search(r":(?:func|class|mod|meth|data):", shown), shown
 
 
 def test_simulate_writes_histories_and_psds(tiny, tmp_path):

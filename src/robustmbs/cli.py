@@ -486,13 +486,13 @@ def sensitivity(
 def show(
     out: Annotated[Path, typer.Argument(help="A results directory.")] = Path("robustmbs-results"),
     samples: Annotated[bool, typer.Option("--samples", help="Print each sample's inputs beside its G (frequency "
-                                          "path) as a table instead of the summary.")] = False,
+                                          "path) as a table instead of Table 1.")] = False,
     csv: Annotated[Path | None, typer.Option(help="With --samples: write the table to this CSV file too.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary's designs and frequency-path "
                                           "statistics as JSON (full precision) instead of Table 1.")] = False,
 ) -> None:
-    """Print Table 1 of a results directory (as ``robustmbs study`` ends), its summary as JSON, or
-    each sample's inputs and outputs."""
+    """Print Table 1 of a results directory (the table a study run ends with), its summary as JSON,
+    or each sample's inputs and outputs."""
     from robustmbs.study import load_summary
 
     try:
