@@ -313,6 +313,7 @@ def _table1(s: dict, out: Path) -> Table:
     """
     from rich import box
 
+    from robustmbs.study._figures import bounds_reached
     from robustmbs.study._run import table_rows
 
     speed = "" if s["V"] is None else f"V = {s['V']:.3f} m/s, "
@@ -335,6 +336,10 @@ def _table1(s: dict, out: Path) -> Table:
         if paper and key is not None:
             t.add_row("  paper", _g(paper["init"][key][i]), _g(paper["opt"][key][i]))
         t.rows[-1].end_section = k < len(rows) - 1
+    bounds = bounds_reached(s)
+    if bounds:  # the box's answer, not the model's: said under the table, where d_opt is read
+        t.caption += "".join(f"\n{b['name']} = {b['value']:g} {b['units']} is at its {b['bound']} bound: a wider "
+                             "range may lower D" for b in bounds)
     return t
 
 

@@ -226,3 +226,20 @@ def test_sensitivity_section_names_each_design_variable_in_its_own_units():
     same = {"design_variables": [{"name": "c1", "units": "N s/m"}, {"name": "c2", "units": "N s/m"}]}
     text = html.unescape(_section_sensitivity({"case": same, "sensitivity": sens}))
     assert "(c1, c2) = (50000, 900) N s/m" in text
+
+
+def test_an_optimum_on_a_bound_is_said_so():
+    # the quarter car's optimal spring rate sat on its lower bound, 10000 N/m, and nothing said
+    # so: the box's answer, not the model's
+    from robustmbs.study._figures import bounds_reached
+    from robustmbs.study._report import _section_summary
+
+    case = {"design_variables": [{"name": "damping", "units": "N s/m", "lower": 300.0, "upper": 5000.0},
+                                 {"name": "spring_rate", "units": "N/m", "lower": 1e4, "upper": 6e4}]}
+    s = {"case": case, "d_opt": [2695.8, 10000.0], "d_init": [1500.0, 22000.0]}
+    assert bounds_reached(s) == [{"name": "spring_rate", "units": "N/m", "bound": "lower", "value": 1e4}]
+    assert bounds_reached({**s, "d_opt": [5000.0 - 4.0, 30000.0]})[0]["bound"] == "upper"  # within 1e-3 of 4700
+    assert bounds_reached({**s, "d_opt": [2695.8, 10100.0]}) == []  # 2e-3 of the range inside
+    assert bounds_reached({"d_opt": [1.0]}) == [] and bounds_reached({**s, "d_opt": [1.0]}) == []
+    text = html.unescape(_section_summary(s))
+    assert "spring_rate is at its lower bound (10000 N/m)" in text and "damping is at" not in text

@@ -234,3 +234,30 @@ def test_table1_shows_an_interval_a_path_could_not_estimate_as_na(study_dir, tmp
     res = CliRunner().invoke(app, ["show", str(tmp_path / "na")])
     assert res.exit_code == 2 and "var_G_ci" in res.output and "--json" in res.output, res.output
     assert res.exception is None or isinstance(res.exception, SystemExit)
+
+
+def test_table1_says_which_design_variable_sits_on_a_bound(study_dir):
+    from rich.console import Console
+
+    from robustmbs.cli import _table1
+
+    s = json.loads((study_dir / "out" / "summary.json").read_text("utf-8"))
+    low = s["case"]["design_variables"][1]["lower"]
+    con = Console(width=80, record=True, file=io.StringIO(), markup=False, highlight=False)
+    con.print(_table1({**s, "d_opt": [s["d_opt"][0], low]}, study_dir / "out"))
+    text = con.export_text()
+    name = s["case"]["design_variables"][1]["name"]
+    assert f"{name} = {low:g}" in text and "lower bound" in text
+    assert "[m/s^2]" in text and "[(m/s^2)^2]" in text  # a compound unit keeps its brackets when squared
+
+
+def test_a_simple_unit_is_squared_without_brackets(study_dir):
+    from robustmbs.study._run import table_rows
+
+    s = json.loads((study_dir / "out" / "summary.json").read_text("utf-8"))
+    perf = [dict(p) for p in s["case"]["performance"]]
+    perf[0]["units"] = "m"
+    rows = table_rows({**s, "case": {**s["case"], "performance": perf}})
+    n_g = len(perf)
+    assert rows[n_g][0] == f"var {s['performance_names'][0]} [m^2]"  # was "[(m)^2]"
+    assert rows[n_g + 1][0].endswith("[(m/s^2)^2]")

@@ -99,6 +99,49 @@ def design_variables(summary: Mapping[str, Any]) -> list[dict[str, str]]:
     return _entries(summary, "design_variables", _DEFAULT_DESIGN)
 
 
+#: A design variable of d_opt within this fraction of its range from a bound is "at" the bound
+#: (the nested optimiser's tolerance, ``design.xtol``, is 1e-3 of the box by default).
+_AT_BOUND = 1e-3
+
+
+def bounds_reached(summary: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The design variables whose optimum lies on a bound of the admissible box.
+
+    Parameters
+    ----------
+    summary : mapping
+        A study's summary (``summary.json``): ``d_opt`` and ``case["design_variables"]`` with
+        their ``lower`` and ``upper`` bounds.
+
+    Returns
+    -------
+    list of dict
+        ``{"name", "units", "bound": "lower" | "upper", "value"}`` for each variable of
+        ``d_opt`` within 1e-3 of its range from a bound, in the case's order; empty when the
+        summary does not say (no bounds, no d_opt). An optimum on the box's edge is the box's
+        answer, not the model's: a wider box may lower the cost further.
+    """
+    case = summary.get("case")
+    items = case.get("design_variables") if isinstance(case, Mapping) else None
+    d = summary.get("d_opt")
+    if not isinstance(items, list) or not isinstance(d, (list, tuple)) or len(d) != len(items):
+        return []
+    out = []
+    for item, x in zip(items, d, strict=True):
+        try:
+            lo, hi, v = float(item["lower"]), float(item["upper"]), float(x)
+        except (KeyError, TypeError, ValueError):
+            continue
+        if not (math.isfinite(lo) and math.isfinite(hi) and math.isfinite(v)) or hi <= lo:
+            continue
+        tol = _AT_BOUND * (hi - lo)
+        for which, b in (("lower", lo), ("upper", hi)):
+            if abs(v - b) <= tol:
+                out.append({"name": str(item.get("name")), "units": str(item.get("units") or "-"),
+                            "bound": which, "value": b})
+    return out
+
+
 def performance_components(summary: Mapping[str, Any]) -> list[dict[str, str]]:
     """The study's performance components g (name, units, description), from ``summary["case"]``.
 

@@ -29,6 +29,7 @@ from robustmbs._files import write_text
 from robustmbs.study._figures import (
     FIGURE_NAMES,
     FIGURE_TITLES,
+    bounds_reached,
     design_variables,
     load_results,
     make_figures,
@@ -362,6 +363,9 @@ def _section_summary(s: Mapping[str, Any]) -> str:
         if known:
             items.append(f"{sum(known)} of {len(known)} of the paper's Table 1 values lie in the computed 95 % "
                          "intervals.")
+    for b in bounds_reached(s):
+        items.append(f"{b['name']} is at its {b['bound']} bound ({_value(b['value'])} {b['units']}): the optimum "
+                     "lies on the edge of the admissible designs, and a wider range may lower D further.")
     if _float(s.get("V")) is not None:
         items.append(f"Speed V = {_num(s.get('V'), 4)} m/s; seed {_value(s.get('seed'))}.")
     return (f'<div class="box" id="summary">{answer}<ul>' + "".join(f"<li>{_e(i)}</li>" for i in items)

@@ -27,6 +27,7 @@ import io
 import json
 import math
 import platform
+import re
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -1003,7 +1004,9 @@ def table_rows(summary: dict) -> list[list[str]]:
     for i, (n, u) in enumerate(zip(names, units, strict=True)):
         rows.append([f"mean {n} [{u}]", *(_fmt(c["mean_G"][i], c["mean_G_ci"][i]) for c in cols)])
     for i, (n, u) in enumerate(zip(names, units, strict=True)):
-        rows.append([f"var {n} [({u})^2]", *(_fmt(c["var_G"][i], c["var_G_ci"][i]) for c in cols)])
+        # "m^2", not "(m)^2"; "(m/s^2)^2" keeps its brackets
+        sq = f"{u}^2" if re.fullmatch(r"[A-Za-z]+", u) else f"({u})^2"
+        rows.append([f"var {n} [{sq}]", *(_fmt(c["var_G"][i], c["var_G_ci"][i]) for c in cols)])
     rows.append(["D", *(_fmt(c["D"], c["D_ci"]) for c in cols)])
     return rows
 
