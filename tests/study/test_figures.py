@@ -307,6 +307,41 @@ def test_input_psd_of_a_psd_excitation_names_no_road(tmp_path):
     assert len(fig.axes) == 1  # no spatial-frequency axis
     assert "against the case's input PSD it is synthesised from" in cap
 
+
+def test_component_psds_of_a_users_case_have_its_names_and_units(tmp_path):
+    # the quarter car's comfort [m/s^2] and travel [m] were titled "Vertical acceleration at P1
+    # (front-left seat)" and "P2 (rear-left seat)" on one shared "(component units)^2/Hz" axis,
+    # its designs (a damping and a stiffness) both in N s/m, and the road "front-left"
+    write_results(tmp_path, keep=("acc_f", "acc_psd_init", "acc_psd_opt", "road_t", "road_z"))
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary.pop("paper", None)
+    summary["case"] = {"design_variables": [{"name": "damping", "units": "N s/m", "lower": 300.0, "upper": 5000.0},
+                                            {"name": "spring_rate", "units": "N/m", "lower": 1e4, "upper": 6e4}],
+                       "performance": [{"name": "comfort", "units": "m/s^2", "description": "sprung mass, Wk"},
+                                       {"name": "travel", "units": "m", "description": "RMS suspension travel"}]}
+    summary["d_init"], summary["d_opt"] = [1500.0, 22000.0], [2696.0, 10000.0]
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    with xr.open_dataset(tmp_path / "study.nc", engine="scipy") as ds:
+        ds = ds.load()
+    ds["road_z"].attrs["long_name"] = "input road, sample 0"
+    (tmp_path / "study.nc").unlink()
+    ds.to_netcdf(tmp_path / "study.nc", engine="scipy")
+    import matplotlib as mpl
+
+    from robustmbs.study import _figures
+
+    r = _figures._Results(*_figures.load_results(tmp_path))
+    with mpl.rc_context(_figures._RC):
+        fig, cap = _figures._fig4_acc_psd(r)
+        road, road_cap = _figures._fig3_road_realisation(r)
+    a0, a1 = fig.axes
+    assert (a0.get_title(), a1.get_title()) == ("comfort: sprung mass", "travel: RMS suspension travel")
+    assert "m/s" in a0.get_ylabel() and a1.get_ylabel() == "mean one-sided PSD [m$^{2}$/Hz]"
+    assert not a0.get_shared_y_axes().joined(a0, a1)  # two units, two scales
+    assert "d_init = (1500, 22000) (dashed)" in cap and "N s/m" not in cap and "Fig. 4" not in cap
+    assert road.axes[0].get_title() == "Input road, full record" and "front-left" not in road_cap
+    assert "Fig. 3" not in road_cap
+
 def test_names_come_from_the_case(tmp_path):
     # a user's case: three design variables, one component, no paper: names from summary["case"]
     write_results(tmp_path, keep=("G_init",))

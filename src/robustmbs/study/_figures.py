@@ -272,9 +272,26 @@ def _positive(x: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
     return (x[keep], *(y[keep] for y in ys))
 
 
-def _fmt_d(d: np.ndarray | None, units: str = "N s/m") -> str:
-    """' = (2217, 318) N s/m', or '' where the design is not known."""
-    return "" if d is None else " = (" + ", ".join(f"{x:.0f}" for x in d) + f") {units}".rstrip()
+def _fmt_d(d: np.ndarray | None, units: str = "") -> str:
+    """' = (2217, 318) N s/m', or '' where the design is not known; values under 100 to three
+    significant digits (a rest length of 0.35 m is not "0")."""
+    if d is None:
+        return ""
+    return " = (" + ", ".join(f"{x:.0f}" if abs(x) >= 100 else f"{x:.3g}" for x in d) + f") {units}".rstrip()
+
+
+def _track(r: _Results) -> str:
+    """The input whose realisation and PSD the road figures show: 'input road_fl' (study.nc's
+    ``road_z`` long name), 'the front-left track' for a store that does not say."""
+    long_name = str(r.ds["road_z"].attrs.get("long_name", "")) if r.has("road_z") else ""
+    m = re.match(r"input (.+), sample 0$", long_name)
+    return f"input {m.group(1)}" if m else "the front-left track"
+
+
+def _d_units(summary: Mapping[str, Any]) -> str:
+    """The design variables' unit where they share one, else '' (a damping beside a stiffness)."""
+    units = {v["units"] for v in design_variables(summary)}
+    return units.pop() if len(units) == 1 else ""
 
 
 def _label(v: Mapping[str, str]) -> str:
@@ -338,21 +355,21 @@ def _fig2_road_psd(r: _Results) -> tuple[Figure, str]:
         top = ax.secondary_xaxis("top", functions=(lambda x, V=V: x / V, lambda n, V=V: n * V))
         top.set_xlabel("spatial frequency n [cycle/m]")
         ax.set_xlabel("temporal frequency f = n V [Hz]")
-        what = "the front-left road track"
-        ax.set_title(f"Road elevation PSD (front-left track) at V = {V:.3g} m/s")
+        what = _track(r)
+        ax.set_title(f"Road elevation PSD ({what.removeprefix('the ')}) at V = {V:.3g} m/s")
     else:
         ax.set_xlabel("frequency f [Hz]")
-        name = re.match(r"input (.+), sample 0$", str(r.ds["road_z"].attrs.get("long_name", ""))) \
-            if r.has("road_z") else None
-        what = f"the input {name.group(1)}" if name else "the first input"
-        ax.set_title(f"PSD of {what}")
+        what = _track(r).replace("the front-left track", "the first input")
+        ax.set_title(f"PSD of {what if what.startswith('the ') else 'the ' + what}")
+        what = what if what.startswith("the ") else "the " + what
     ax.set_ylabel(f"one-sided PSD [{r.units('road_psd_target', 'm$^2$/Hz')}]")
     # below the axes: inside, it covered the log-bin average's markers below the band
     fig.legend(loc="outside lower center", ncols=2)
     speed = "" if V is None else f" at V = {V:.3g} m/s"
+    paper = V is not None and paper_results(r.summary) is not None  # the paper's figure is a road's
     cap = (f"PSD of {what}{speed}: the periodogram of one synthesised realisation (raw, and averaged "
            f"in log-spaced bins) against the {source} it is synthesised from; the shaded band is where the "
-           "target is non-zero" + (" (cf. the paper's Fig. 2)." if V is not None else "."))
+           "target is non-zero" + (" (cf. the paper's Fig. 2)." if paper else "."))
     return fig, cap
 
 
@@ -369,14 +386,16 @@ def _fig3_road_realisation(r: _Results) -> tuple[Figure, str]:
     a0.axvspan(0.0, 5.0, color="0.5", alpha=0.15, lw=0, label="zoom [0, 5] s")
     for ax in (a0, a1):
         ax.set_xlabel("time t [s]")
-    a0.set_ylabel("road elevation z [mm]")
-    a0.set_title("Front-left track, full record")
+    V = r.speed()
+    track = _track(r)
+    a0.set_ylabel("road elevation z [mm]" if V is not None else "input z [mm]")
+    a0.set_title(f"{track.removeprefix('the ')[:1].upper()}{track.removeprefix('the ')[1:]}, full record")
     a1.set_title("Zoom on [0, 5] s")
     a0.legend(loc="upper right")
-    V = r.speed()
     speed = "" if V is None else f" at V = {V:.3g} m/s"
-    cap = (f"One realisation of the front-left road elevation Z1(t){speed}, over the whole record (left) "
-           "and its zoom on [0, 5] s (right) (cf. the paper's Fig. 3).")
+    cap = (f"One realisation of {track if track.startswith('the ') else 'the ' + track}{speed}, over the "
+           "whole record (left) and its zoom on [0, 5] s (right)"
+           + (" (cf. the paper's Fig. 3)." if V is not None and paper_results(r.summary) is not None else "."))
     return fig, cap
 
 
@@ -400,9 +419,13 @@ def _fig4_acc_psd(r: _Results) -> tuple[Figure, str]:
             a = r.var(name, ("point", fd))
             _same_length(fd, ff, name, a)
             freq[key] = (ff, a)
-    fig, axes = _new_figure(ncols=2, sharey=True)
+    comps = performance_components(r.summary)[:2]
+    while len(comps) < 2:  # a summary naming fewer components than the store holds
+        comps.append({"name": f"component {len(comps) + 1}", "units": "-", "description": ""})
+    # one y axis only for one unit: the quarter car's comfort [m/s^2] and travel [m] share none
+    same = comps[0]["units"] == comps[1]["units"]
+    fig, axes = _new_figure(ncols=2, sharey=same)
     fmax = min(20.0, float(np.max(f[np.isfinite(f)], initial=0.0))) or 20.0
-    unit = r.units("acc_psd_init", "(m/s$^2$)$^2$/Hz")
     for p, ax in enumerate(axes):
         for key in ("init", "opt"):
             st = _STYLE[key]
@@ -415,18 +438,29 @@ def _fig4_acc_psd(r: _Results) -> tuple[Figure, str]:
                             label=f"{st['label']}, frequency domain")
         ax.set_xlim(0.0, fmax)
         ax.set_xlabel("frequency f [Hz]")
-        ax.set_title(f"Vertical acceleration at {_POINTS[p]}")
-    # six decades below the peak: beyond the road band the spectra drop to rounding noise
-    peak = max(float(np.max(a[np.isfinite(a)], initial=0.0))
-               for a in (*series.values(), *(a for _, a in freq.values())))
-    if peak > 0:
-        axes[0].set_ylim(peak * 1e-6, peak * 3.0)
-    axes[0].set_ylabel(f"mean one-sided PSD [{unit}]")
+        # the component's name and the first clause of its description ("G1: front-left seat"),
+        # the name alone where that would not fit a half-width title
+        head = comps[p]["description"].split(",")[0].strip()
+        title = f"{comps[p]['name']}: {head}" if head else comps[p]["name"]
+        ax.set_title(title if len(title) <= 34 else comps[p]["name"])
+        if p == 0 or not same:
+            u = comps[p]["units"]
+            sq = f"{u}^2" if re.fullmatch(r"[A-Za-z]+", u) else f"({u})^2"
+            ax.set_ylabel(f"mean one-sided PSD [{_tex_units(sq)}/Hz]")
+        # six decades below the peak: beyond the input's band the spectra drop to rounding noise
+        shown = [series[k][q] for k in series for q in ((0, 1) if same else (p,))]
+        shown += [a[q] for _, a in freq.values() for q in ((0, 1) if same else (p,))]
+        peak = max(float(np.max(a[np.isfinite(a)], initial=0.0)) for a in shown)
+        if peak > 0 and (p == 0 or not same):
+            ax.set_ylim(peak * 1e-6, peak * 3.0)
     axes[0].legend(loc="lower left")
-    cap = ("Sample mean of the PSD of the vertical seat acceleration at P1 (left) and P2 (right), at "
-           f"d_init{_fmt_d(r.design('d_init'))} (dashed) and d_opt{_fmt_d(r.design('d_opt'))} (solid): "
+    published = paper_results(r.summary)
+    cap = (f"Sample mean of the PSD of {comps[0]['name']} (left) and {comps[1]['name']} (right), at "
+           f"d_init{_fmt_d(r.design('d_init'), _d_units(r.summary))} (dashed) and "
+           f"d_opt{_fmt_d(r.design('d_opt'), _d_units(r.summary))} (solid): "
            "thick lines from the nonlinear time-domain runs (periodogram, the paper's method), thin lines "
-           "from the frequency-domain solver where available (cf. the paper's Fig. 4).")
+           "from the frequency-domain solver where available"
+           + (" (cf. the paper's Fig. 4)." if published is not None else "."))
     return fig, cap
 
 
@@ -554,7 +588,7 @@ def _mark_designs(ax: Any, r: _Results, *, paper: bool = True) -> None:
     if paper and published is not None and published.get("d_opt") is not None:
         marks.append(("paper d_opt", np.asarray(published["d_opt"], dtype=float),
                       {"marker": "o", "ms": 16, "mfc": "none", "mec": "orange", "mew": 2.2, "zorder": 4}))
-    units = design_variables(r.summary)[0]["units"]
+    units = _d_units(r.summary)
     for label, d, style in marks:
         if d is None or d.size < 2:
             continue
@@ -713,7 +747,8 @@ def _fig7_pdfs(r: _Results) -> tuple[Figure, str]:
     cf = "(cf. the paper's Fig. 7.) " if paper_results(r.summary) is not None else ""
     cap = (f"Kernel density estimates (Gaussian kernel, Scott's bandwidth) of the performance components {names} "
            "(one panel each, left to right) from the frequency-domain Monte Carlo samples, at "
-           f"d_init{_fmt_d(r.design('d_init'))} (dashed) and d_opt{_fmt_d(r.design('d_opt'))} (solid).{rug} "
+           f"d_init{_fmt_d(r.design('d_init'), _d_units(r.summary))} (dashed) and "
+           f"d_opt{_fmt_d(r.design('d_opt'), _d_units(r.summary))} (solid).{rug} "
            f"{cf}Valid samples: N = {G['init'].shape[0]} at d_init, "
            f"{G['opt'].shape[0]} at d_opt; failed samples (non-finite G) are left out.")
     return fig, cap
@@ -737,7 +772,7 @@ def _fig_convergence(r: _Results) -> tuple[Figure, str]:
                             label=f"95 % CI at {st['label']}")
         ok = np.isfinite(D) & (n > 0)
         ax.plot(n[ok], D[ok], color=st["color"], ls=st["ls"], lw=1.4,
-                label=f"D({st['label']}){_fmt_d(r.design(f'd_{key}'))}")
+                label=f"D({st['label']}){_fmt_d(r.design(f'd_{key}'), _d_units(r.summary))}")
     ax.set_xscale("log")
     ax.set_xlabel("number of Monte Carlo samples N [-]")
     ax.set_ylabel(f"running estimate of D [{r.units('conv_D_init', 'm$^2$/s$^4$')}]")
