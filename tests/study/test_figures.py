@@ -281,18 +281,25 @@ def test_no_legend_covers_a_marker(results):
                         (spec.name, ax.get_title())
 
 
+
+def _edit_results(out: Path, summary: dict, road_name: str, *, drop_speed: bool = False) -> None:
+    """Rewrite ``out``'s summary.json as ``summary`` and name study.nc's road input ``road_name``
+    (``drop_speed``: without the dataset's V attribute, as a PSD excitation's)."""
+    (out / "summary.json").write_text(json.dumps(summary))
+    with xr.open_dataset(out / "study.nc", engine="scipy") as ds:
+        ds = ds.load()
+    if drop_speed:
+        ds.attrs.pop("V", None)
+    ds["road_z"].attrs["long_name"] = f"input {road_name}, sample 0"
+    (out / "study.nc").unlink()
+    ds.to_netcdf(out / "study.nc", engine="scipy")
+
 def test_input_psd_of_a_psd_excitation_names_no_road(tmp_path):
     # a case with tabulated input PSDs (no speed): no ISO 8608 class, band, road or spatial axis
     write_results(tmp_path, keep=("road_f", "road_psd_target", "road_psd_estimate", "road_z", "road_t"))
     summary = json.loads((tmp_path / "summary.json").read_text())
     summary["V"] = None
-    (tmp_path / "summary.json").write_text(json.dumps(summary))
-    with xr.open_dataset(tmp_path / "study.nc", engine="scipy") as ds:
-        ds = ds.load()
-    ds.attrs.pop("V", None)
-    ds["road_z"].attrs["long_name"] = "input shaker, sample 0"
-    (tmp_path / "study.nc").unlink()
-    ds.to_netcdf(tmp_path / "study.nc", engine="scipy")
+    _edit_results(tmp_path, summary, "shaker", drop_speed=True)
     import matplotlib as mpl
 
     from robustmbs.study import _figures
@@ -320,12 +327,7 @@ def test_component_psds_of_a_users_case_have_its_names_and_units(tmp_path):
                        "performance": [{"name": "comfort", "units": "m/s^2", "description": "sprung mass, Wk"},
                                        {"name": "travel", "units": "m", "description": "RMS suspension travel"}]}
     summary["d_init"], summary["d_opt"] = [1500.0, 22000.0], [2696.0, 10000.0]
-    (tmp_path / "summary.json").write_text(json.dumps(summary))
-    with xr.open_dataset(tmp_path / "study.nc", engine="scipy") as ds:
-        ds = ds.load()
-    ds["road_z"].attrs["long_name"] = "input road, sample 0"
-    (tmp_path / "study.nc").unlink()
-    ds.to_netcdf(tmp_path / "study.nc", engine="scipy")
+    _edit_results(tmp_path, summary, "road")
     import matplotlib as mpl
 
     from robustmbs.study import _figures

@@ -30,6 +30,7 @@ from matplotlib.ticker import MaxNLocator
 from robustmbs._files import atomic_path
 from robustmbs.errors import InputError
 from robustmbs.study._paper import PAPER
+from robustmbs.study._summary import squared_units
 
 __all__ = ["FIGURE_NAMES", "FIGURE_TITLES", "FigureFiles", "design_variables", "load_results", "make_figures",
            "paper_results", "performance_components"]
@@ -280,12 +281,12 @@ def _fmt_d(d: np.ndarray | None, units: str = "") -> str:
     return " = (" + ", ".join(f"{x:.0f}" if abs(x) >= 100 else f"{x:.3g}" for x in d) + f") {units}".rstrip()
 
 
-def _track(r: _Results) -> str:
-    """The input whose realisation and PSD the road figures show: 'input road_fl' (study.nc's
-    ``road_z`` long name), 'the front-left track' for a store that does not say."""
+def _track(r: _Results, default: str) -> str:
+    """The input whose realisation and PSD the road figures show, without an article: 'input
+    road_fl' (study.nc's ``road_z`` long name), ``default`` for a store that does not say."""
     long_name = str(r.ds["road_z"].attrs.get("long_name", "")) if r.has("road_z") else ""
     m = re.match(r"input (.+), sample 0$", long_name)
-    return f"input {m.group(1)}" if m else "the front-left track"
+    return f"input {m.group(1)}" if m else default
 
 
 def _d_units(summary: Mapping[str, Any]) -> str:
@@ -355,13 +356,13 @@ def _fig2_road_psd(r: _Results) -> tuple[Figure, str]:
         top = ax.secondary_xaxis("top", functions=(lambda x, V=V: x / V, lambda n, V=V: n * V))
         top.set_xlabel("spatial frequency n [cycle/m]")
         ax.set_xlabel("temporal frequency f = n V [Hz]")
-        what = _track(r)
-        ax.set_title(f"Road elevation PSD ({what.removeprefix('the ')}) at V = {V:.3g} m/s")
+        label = _track(r, "front-left track")
+        what = f"the {label}"
+        ax.set_title(f"Road elevation PSD ({label}) at V = {V:.3g} m/s")
     else:
         ax.set_xlabel("frequency f [Hz]")
-        what = _track(r).replace("the front-left track", "the first input")
-        ax.set_title(f"PSD of {what if what.startswith('the ') else 'the ' + what}")
-        what = what if what.startswith("the ") else "the " + what
+        what = f"the {_track(r, 'first input')}"
+        ax.set_title(f"PSD of {what}")
     ax.set_ylabel(f"one-sided PSD [{r.units('road_psd_target', 'm$^2$/Hz')}]")
     # below the axes: inside, it covered the log-bin average's markers below the band
     fig.legend(loc="outside lower center", ncols=2)
@@ -387,13 +388,13 @@ def _fig3_road_realisation(r: _Results) -> tuple[Figure, str]:
     for ax in (a0, a1):
         ax.set_xlabel("time t [s]")
     V = r.speed()
-    track = _track(r)
+    track = _track(r, "front-left track")
     a0.set_ylabel("road elevation z [mm]" if V is not None else "input z [mm]")
-    a0.set_title(f"{track.removeprefix('the ')[:1].upper()}{track.removeprefix('the ')[1:]}, full record")
+    a0.set_title(f"{track[:1].upper()}{track[1:]}, full record")
     a1.set_title("Zoom on [0, 5] s")
     a0.legend(loc="upper right")
     speed = "" if V is None else f" at V = {V:.3g} m/s"
-    cap = (f"One realisation of {track if track.startswith('the ') else 'the ' + track}{speed}, over the "
+    cap = (f"One realisation of the {track}{speed}, over the "
            "whole record (left) and its zoom on [0, 5] s (right)"
            + (" (cf. the paper's Fig. 3)." if V is not None and paper_results(r.summary) is not None else "."))
     return fig, cap
@@ -444,9 +445,7 @@ def _fig4_acc_psd(r: _Results) -> tuple[Figure, str]:
         title = f"{comps[p]['name']}: {head}" if head else comps[p]["name"]
         ax.set_title(title if len(title) <= 34 else comps[p]["name"])
         if p == 0 or not same:
-            u = comps[p]["units"]
-            sq = f"{u}^2" if re.fullmatch(r"[A-Za-z]+", u) else f"({u})^2"
-            ax.set_ylabel(f"mean one-sided PSD [{_tex_units(sq)}/Hz]")
+            ax.set_ylabel(f"mean one-sided PSD [{_tex_units(squared_units(comps[p]['units']))}/Hz]")
         # six decades below the peak: beyond the input's band the spectra drop to rounding noise
         shown = [series[k][q] for k in series for q in ((0, 1) if same else (p,))]
         shown += [a[q] for _, a in freq.values() for q in ((0, 1) if same else (p,))]

@@ -27,7 +27,6 @@ import io
 import json
 import math
 import platform
-import re
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -61,7 +60,7 @@ from robustmbs.study._case_config import CaseConfig
 from robustmbs.study._case_frequency import CaseBank, CaseLinearisation, CaseProblem, field_names
 from robustmbs.study._case_time import CaseTimeDomain, excitation_signals, time_method, time_record
 from robustmbs.study._paper import PAPER
-from robustmbs.study._summary import StudySummary
+from robustmbs.study._summary import StudySummary, squared_units
 
 __all__ = ["PAPER", "CaseSession", "StudyResult", "calibrate_speed", "load_samples", "nominal_bank", "run_case",
            "run_study", "samples_table"]
@@ -829,7 +828,7 @@ def _dataset(case, summary, road, acc_f, psd_time, psd_freq_mean, cmap, G_tab, G
     tmean = np.nanmean(psd_time, axis=0) if psd_time.shape[0] else np.full((2, n_g, acc_f.size), np.nan)
     units = [o.units for o in case.outputs]
     # the components' own unit where they share one: Fig. 4's axis reads "(m/s^2)^2/Hz"
-    pu = {"units": f"({units[0]})^2/Hz" if len(set(units)) == 1 else "(component units)^2/Hz"}
+    pu = {"units": f"{squared_units(units[0])}/Hz" if len(set(units)) == 1 else "(component units)^2/Hz"}
     data: dict[str, tuple] = {
         "road_t": (("t_road",), road["t"], {"units": "s", "long_name": "time"}),
         "road_z": (("t_road",), road["z"], {"units": "m", "long_name": f"input {road['input']}, sample 0"}),
@@ -1004,9 +1003,7 @@ def table_rows(summary: dict) -> list[list[str]]:
     for i, (n, u) in enumerate(zip(names, units, strict=True)):
         rows.append([f"mean {n} [{u}]", *(_fmt(c["mean_G"][i], c["mean_G_ci"][i]) for c in cols)])
     for i, (n, u) in enumerate(zip(names, units, strict=True)):
-        # "m^2", not "(m)^2"; "(m/s^2)^2" keeps its brackets
-        sq = f"{u}^2" if re.fullmatch(r"[A-Za-z]+", u) else f"({u})^2"
-        rows.append([f"var {n} [{sq}]", *(_fmt(c["var_G"][i], c["var_G_ci"][i]) for c in cols)])
+        rows.append([f"var {n} [{squared_units(u)}]", *(_fmt(c["var_G"][i], c["var_G_ci"][i]) for c in cols)])
     rows.append(["D", *(_fmt(c["D"], c["D_ci"]) for c in cols)])
     return rows
 
