@@ -280,6 +280,23 @@ def test_no_legend_covers_a_marker(results):
                     assert lb.y1 <= b.y0 + 1.0 or lb.y0 >= b.y1 - 1.0 or lb.x1 <= b.x0 + 1.0 or lb.x0 >= b.x1 - 1.0, \
                         (spec.name, ax.get_title())
 
+def test_the_psd_lines_end_at_the_axis_edge(results):
+    # Fig. 4 shows [0, 20] Hz of PSDs that go further (76 Hz on the reference study): its lines
+    # carry the points up to the first beyond 20 Hz, which still reaches the edge, and no more
+    # (whole, every line was over the rasterisation limit: a bitmap inside the SVG and the PDF)
+    import matplotlib as mpl
+
+    from robustmbs.study import _figures
+
+    r = _figures._Results(*_figures.load_results(results[0]))
+    f = r.var("acc_f", (r.dim("acc_f"),))
+    edge = f[f > 20.0][0]  # 20.1 Hz on the synthetic 0.1 Hz grid to 40 Hz
+    with mpl.rc_context(_figures._RC):
+        fig, _ = _figures._fig4_acc_psd(r)
+    lines = [ln for ax in fig.axes for ln in ax.get_lines()]
+    assert len(lines) == 8  # two designs, time and frequency domain, at two points
+    for ln in lines:
+        assert np.max(ln.get_xdata()) == edge, ln.get_label()
 
 
 def _edit_results(out: Path, summary: dict, road_name: str, *, drop_speed: bool = False) -> None:
