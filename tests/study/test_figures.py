@@ -546,3 +546,30 @@ def test_cost_map_with_zeros_negatives_or_nan_is_linear(case):
     with_nan = np.where(z > 6.0, np.nan, z + 0.01) if case == "zero" else None
     if with_nan is not None:  # NaN beside a positive minimum 600 times below the maximum: log
         assert isinstance(_map_colour_bar(with_nan)[0], LogNorm)
+
+
+def test_the_slices_of_three_design_variables_colour_decades_on_a_log_scale():
+    # A map over three or more design variables is drawn as slices through its best point; they
+    # follow the cost maps' colour rule: on a log scale where a slice spans more than a decade
+    # (the valley around the optimum, the part a designer reads, was one linear colour), linear
+    # where it does not (here the (b, c) slice: 1.5 to 3, against 1.5 to 1000 for the others)
+    import matplotlib as mpl
+    from matplotlib.colors import LogNorm
+
+    from robustmbs.study import _figures
+
+    g = np.linspace(1.0, 5.0, 5)
+    A, B, C = np.meshgrid(g, g, g, indexing="ij")
+    D = 0.5 + (A - 1.0) ** 2 * 60.0 + (B - 1.0) ** 2 * 0.06 + (C - 1.0) ** 2 * 0.03 + 1.0
+    ds = xr.Dataset({"map_D": (("a", "b", "c"), D, {"units": "m^2 s^-4"}),
+                     **{f"map_{n}": (n, g) for n in "abc"}})
+    summary = {"case": {"design_variables": [{"name": n, "units": "N s/m"} for n in "abc"]}}
+    with mpl.rc_context(_figures._RC):
+        fig, caption = _figures._cost_map_slices(_figures._Results(summary, ds))
+    norms = {}
+    for ax in fig.axes:
+        filled = [c for c in ax.collections if getattr(c, "filled", False)]
+        if filled:
+            norms[(ax.get_xlabel()[0], ax.get_ylabel()[0])] = isinstance(filled[0].norm, LogNorm)
+    assert norms == {("a", "b"): True, ("a", "c"): True, ("b", "c"): False}, norms
+    assert "pair of the 3 design variables" in caption

@@ -557,8 +557,10 @@ def _log_ticks(lo: float, hi: float, most: int = 8) -> list[float]:
     return [float(t) for t in cand if lo <= t <= hi]
 
 
-def _filled_map(fig: Figure, ax: Any, d3: np.ndarray, d5: np.ndarray, z: np.ndarray, label: str,
-                r: _Results) -> None:
+def _contours(fig: Figure, ax: Any, x: np.ndarray, y: np.ndarray, z: np.ndarray, label: str,
+               bins: int = 20) -> None:
+    """Filled contours of ``z`` (x, y) with a colour bar, on a log scale where z spans more than
+    :data:`_LOG_SPAN` (the cost maps and the slices of three or more design variables alike)."""
     zm = np.ma.masked_invalid(z.T)  # contourf wants [y, x]
     if zm.count() == 0:
         raise _Skip("the cost map holds no finite value")
@@ -569,20 +571,25 @@ def _filled_map(fig: Figure, ax: Any, d3: np.ndarray, d5: np.ndarray, z: np.ndar
         # a cost spanning more than a decade: geometric levels, or the valley around the optimum
         # (the part a designer reads) is one colour under a few high corners (the reference
         # map: D from 0.44 to 10, its linear levels 0.5 apart)
-        levels = np.geomspace(lo, hi, 21)
-        cs = ax.contourf(d3, d5, zm, levels=levels, cmap="viridis", norm=LogNorm(lo, hi))
-        ax.contour(d3, d5, zm, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.5)
+        levels = np.geomspace(lo, hi, bins + 1)
+        cs = ax.contourf(x, y, zm, levels=levels, cmap="viridis", norm=LogNorm(lo, hi))
+        ax.contour(x, y, zm, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.5)
     elif hi > lo:
-        levels = MaxNLocator(nbins=20).tick_values(lo, hi)  # round level values label the colour bar
-        cs = ax.contourf(d3, d5, zm, levels=levels, cmap="viridis")
-        ax.contour(d3, d5, zm, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.5)
+        levels = MaxNLocator(nbins=bins).tick_values(lo, hi)  # round level values label the colour bar
+        cs = ax.contourf(x, y, zm, levels=levels, cmap="viridis")
+        ax.contour(x, y, zm, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.5)
     else:  # a flat map has no contour levels
-        cs = ax.pcolormesh(d3, d5, zm, cmap="viridis", shading="nearest")
+        cs = ax.pcolormesh(x, y, zm, cmap="viridis", shading="nearest")
     cb = fig.colorbar(cs, ax=ax, label=label)
     if log:  # round values label the log colour bar (the levels themselves are not round)
         ticks = _log_ticks(lo, hi)
         cb.set_ticks(ticks, labels=[f"{t:g}" for t in ticks])
         cb.ax.minorticks_off()
+
+
+def _filled_map(fig: Figure, ax: Any, d3: np.ndarray, d5: np.ndarray, z: np.ndarray, label: str,
+                r: _Results) -> None:
+    _contours(fig, ax, d3, d5, z, label)
     dv = design_variables(r.summary)
     ax.set_xlabel(_label(dv[0]))
     ax.set_ylabel(_label(dv[1]))
@@ -653,14 +660,8 @@ def _cost_map_slices(r: _Results) -> tuple[Figure, str]:
     d_init, d_opt = r.design("d_init"), r.design("d_opt")
     for ax, (i, j) in zip(axes, pairs, strict=False):
         idx = [slice(None) if k in (i, j) else best[k] for k in range(len(names))]
-        z = D[tuple(idx)]
-        zm = np.ma.masked_invalid(z.T)
-        lo, hi = float(zm.min()), float(zm.max())
-        if hi > lo:
-            cs = ax.contourf(grids[i], grids[j], zm, levels=MaxNLocator(nbins=12).tick_values(lo, hi), cmap="viridis")
-        else:
-            cs = ax.pcolormesh(grids[i], grids[j], zm, cmap="viridis", shading="nearest")
-        fig.colorbar(cs, ax=ax, label=f"D [{unit}]")
+        # each slice on its own scale: a slice far from the optimum may span decades, another not
+        _contours(fig, ax, grids[i], grids[j], D[tuple(idx)], f"D [{unit}]", bins=12)
         for d, style in ((d_init, {"marker": "o", "ms": 7, "mfc": "white", "mec": "k"}),
                          (d_opt, {"marker": "*", "ms": 10, "mfc": "tab:red", "mec": "k"})):
             if d is not None and d.size == len(names):
