@@ -218,3 +218,14 @@ def test_the_bar_waits_for_the_compile_ahead_before_each_stage_but_not_before_it
     monkeypatch.setattr(_warmup, "kernels_cached", lambda job: True)
     ahead = _compile_ahead(None, bar)
     assert not ahead.compiled and bar.before_stage is None and ahead.pending() == ()
+
+
+def test_design_values_read_without_an_exponent():
+    # The machine-mount example's Table 1 was titled "d_opt (mount_stiffness = 1e+05, ...)" above
+    # "mount_stiffness = 100000 N/m is at its lower bound": four significant digits, no exponent
+    # from 1e4 to 1e9, the usual short form elsewhere
+    from robustmbs.cli import _d, _dv
+
+    assert _d(["k", "c"], [1e5, 667.71]) == "k = 100000, c = 667.7"
+    assert [_dv(x) for x in (22345.6, -15000.0, 532.23, 5.0, 0.001234, 2.5e9)] == \
+        ["22350", "-15000", "532.2", "5", "0.001234", "2.5e+09"]

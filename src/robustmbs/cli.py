@@ -249,8 +249,17 @@ def _design(text: str | None) -> list[float] | None:
         raise InputError(f"`--design` must be numbers separated by commas or spaces, got {text!r}") from None
 
 
+def _dv(x: Any) -> str:
+    """A design value to four significant digits, without an exponent from 1e4 to 1e9: a
+    stiffness of 100000 N/m read "1e+05" beside the "100000 N/m" of the line under it."""
+    x = float(x)
+    if np.isfinite(x) and 1e4 <= abs(x) < 1e9:
+        return f"{round(x, 3 - int(np.floor(np.log10(abs(x))))):.0f}"
+    return f"{x:.4g}"
+
+
 def _d(names: Any, d: Any) -> str:
-    return ", ".join(f"{n} = {float(v):.4g}" for n, v in zip(names, d, strict=True))
+    return ", ".join(f"{n} = {_dv(v)}" for n, v in zip(names, d, strict=True))
 
 
 @app.command()
@@ -338,7 +347,7 @@ def _table1(s: dict, out: Path) -> Table:
         t.rows[-1].end_section = k < len(rows) - 1
     bounds = bounds_reached(s)
     if bounds:  # the box's answer, not the model's: said under the table, where d_opt is read
-        t.caption += "".join(f"\n{b['name']} = {b['value']:g} {b['units']} is at its {b['bound']} bound: a wider "
+        t.caption += "".join(f"\n{b['name']} = {_dv(b['value'])} {b['units']} is at its {b['bound']} bound: a wider "
                              "range may lower D" for b in bounds)
     return t
 
@@ -453,7 +462,7 @@ def robustness(
     for col in ("level", *(f"{n} opt" for n in case.design_names), "D(d_opt)", "D(d_ref)"):
         t.add_column(col)
     for k, lv in enumerate(r.levels):
-        t.add_row(f"{lv:g}", *(f"{x:.4g}" for x in r.d_opt[k]), _g(r.D_opt[k]), _g(r.D_ref[k]))
+        t.add_row(f"{lv:g}", *(_dv(x) for x in r.d_opt[k]), _g(r.D_opt[k]), _g(r.D_ref[k]))
     _out.print(t)
 
 
