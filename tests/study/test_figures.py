@@ -299,6 +299,54 @@ def test_the_psd_lines_end_at_the_axis_edge(results):
         assert np.max(ln.get_xdata()) == edge, ln.get_label()
 
 
+def test_every_component_gets_a_psd_panel_over_the_excitations_band(tmp_path):
+    # A machine on mounts (examples/machine_mount.toml) has three components and a floor excited
+    # to 80 Hz: Fig. 4 drew the first two components only, on [0, 20] Hz (the paper's axis), and
+    # the report titled it "Seat acceleration PSDs". Now a panel per component, the axis to 15 %
+    # past the end of the excitation's PSD (here 30 Hz -> 34.5 Hz of the 40 Hz PSDs), the
+    # legend below the narrow panels, and titles that name no seat and no road.
+    write_results(tmp_path, keep=("acc_f", "acc_psd_init", "acc_psd_opt", "road_f", "road_psd_target",
+                                  "road_psd_estimate", "road_t", "road_z"))
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary.pop("paper", None)
+    summary["case"] = {"performance": [{"name": "vibration", "units": "m/s^2"},
+                                       {"name": "mount_force", "units": "N"},
+                                       {"name": "mount_travel", "units": "m"}]}
+    summary["V"] = None  # a PSD excitation has no speed
+    _edit_results(tmp_path, summary, "floor", drop_speed=True)
+    with xr.open_dataset(tmp_path / "study.nc", engine="scipy") as ds:
+        ds = ds.load()
+    third = {k: (ds[k].dims, np.vstack([ds[k].values, ds[k].values[:1]])) for k in ("acc_psd_init", "acc_psd_opt")}
+    ds = ds.drop_vars([*third, *(["point"] if "point" in ds.coords else [])]).assign(third)
+    f = ds["road_f"].values
+    ds["road_psd_target"] = ("f_road", np.where((f > 1.0) & (f <= 30.0), 1e-6, 0.0))
+    (tmp_path / "study.nc").unlink()
+    ds.to_netcdf(tmp_path / "study.nc", engine="scipy")
+    import matplotlib as mpl
+
+    from robustmbs.study import _figures
+
+    r = _figures._Results(*_figures.load_results(tmp_path))
+    with mpl.rc_context(_figures._RC):
+        fig, cap = _figures._fig4_acc_psd(r)
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_title() for ax in axes] == ["vibration", "mount_force", "mount_travel"]
+    assert [ax.get_xlim()[1] for ax in axes] == [pytest.approx(34.5)] * 3
+    assert "N$^{2}$/Hz" in axes[1].get_ylabel() and "m$^{2}$/Hz" in axes[2].get_ylabel()
+    assert len(fig.legends) == 1 and all(ax.get_legend() is None for ax in axes)
+    assert "vibration, mount_force and mount_travel (panels in that order)" in cap
+    files = make_figures(tmp_path, formats=("png",))
+    index = json.loads((tmp_path / "figures" / "index.json").read_text())
+    titles = {k: v["title"] for k, v in index["figures"].items() if files[k]}
+    assert titles == {"fig2_road_psd": "Input PSD", "fig3_road_realisation": "Input realisation",
+                      "fig4_acc_psd": "PSDs of the performance components"}
+    assert all(v["paper"] is None for v in index["figures"].values())
+    from robustmbs.study._report import write_report
+
+    html = write_report(tmp_path).read_text("utf-8")
+    assert "PSDs of the performance components." in html and "Seat acceleration" not in html
+
+
 def _edit_results(out: Path, summary: dict, road_name: str, *, drop_speed: bool = False) -> None:
     """Rewrite ``out``'s summary.json as ``summary`` and name study.nc's road input ``road_name``
     (``drop_speed``: without the dataset's V attribute, as a PSD excitation's)."""

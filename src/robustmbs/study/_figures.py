@@ -259,7 +259,9 @@ def _tex_units(u: str) -> str:
 
 
 def _new_figure(ncols: int = 1, nrows: int = 1, **kw: Any) -> tuple[Figure, Any]:
-    fig = Figure(figsize=_FIGSIZE, dpi=_DPI, layout="constrained")
+    # a second row of panels gets its own height (two rows in one panel's height were unreadable)
+    fig = Figure(figsize=(_FIGSIZE[0], _FIGSIZE[1] * (1.0 if nrows == 1 else 0.75 * nrows)), dpi=_DPI,
+                 layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, squeeze=True, **kw)
     return fig, axes
@@ -419,9 +421,10 @@ def _fig4_acc_psd(r: _Results) -> tuple[Figure, str]:
     for key in ("init", "opt"):
         a = r.var(f"acc_psd_{key}", ("point", fdim))
         _same_length("acc_f", f, f"acc_psd_{key}", a)
-        if a.shape[0] < 2:
-            raise _Skip(f"`acc_psd_{key}` must hold 2 points (P1, P2), got shape {a.shape}")
+        if a.shape[0] < 1:
+            raise _Skip(f"`acc_psd_{key}` must hold at least one component, got shape {a.shape}")
         series[key] = a
+    n = min(series["init"].shape[0], series["opt"].shape[0], _MAX_PANELS)
     freq: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for key in ("init", "opt"):
         name = f"acc_psd_{key}_freq"
@@ -432,13 +435,20 @@ def _fig4_acc_psd(r: _Results) -> tuple[Figure, str]:
             a = r.var(name, ("point", fd))
             _same_length(fd, ff, name, a)
             freq[key] = (ff, a)
-    comps = performance_components(r.summary)[:2]
-    while len(comps) < 2:  # a summary naming fewer components than the store holds
+    comps = performance_components(r.summary)[:n]
+    while len(comps) < n:  # a summary naming fewer components than the store holds
         comps.append({"name": f"component {len(comps) + 1}", "units": "-", "description": ""})
     # one y axis only for one unit: the quarter car's comfort [m/s^2] and travel [m] share none
-    same = comps[0]["units"] == comps[1]["units"]
-    fig, axes = _new_figure(ncols=2, sharey=same)
-    fmax = min(20.0, float(np.max(f[np.isfinite(f)], initial=0.0))) or 20.0
+    same = len({c["units"] for c in comps}) == 1
+    # a panel per component: one row of up to three, two rows beyond
+    ncols = n if n <= 3 else -(-n // 2)
+    fig, axes = _new_figure(ncols=ncols, nrows=-(-n // ncols), sharey=same)
+    axes = np.atleast_1d(axes).ravel()
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    axes = axes[:n]
+    fmax = _psd_fmax(r, f)
+    short = 34 if ncols <= 2 else 24  # characters of a title that fit its panel's width
     for p, ax in enumerate(axes):
         for key in ("init", "opt"):
             st = _STYLE[key]
@@ -455,24 +465,51 @@ def _fig4_acc_psd(r: _Results) -> tuple[Figure, str]:
         # the name alone where that would not fit a half-width title
         head = comps[p]["description"].split(",")[0].strip()
         title = f"{comps[p]['name']}: {head}" if head else comps[p]["name"]
-        ax.set_title(title if len(title) <= 34 else comps[p]["name"])
-        if p == 0 or not same:
+        ax.set_title(title if len(title) <= short else comps[p]["name"])
+        if p % ncols == 0 or not same:
             ax.set_ylabel(f"mean one-sided PSD [{_tex_units(squared_units(comps[p]['units']))}/Hz]")
         # six decades below the peak: beyond the input's band the spectra drop to rounding noise
-        shown = [series[k][q] for k in series for q in ((0, 1) if same else (p,))]
-        shown += [a[q] for _, a in freq.values() for q in ((0, 1) if same else (p,))]
+        rows = range(n) if same else (p,)
+        shown = [series[k][q] for k in series for q in rows]
+        shown += [a[q] for _, a in freq.values() for q in rows]
         peak = max(float(np.max(a[np.isfinite(a)], initial=0.0)) for a in shown)
         if peak > 0 and (p == 0 or not same):
             ax.set_ylim(peak * 1e-6, peak * 3.0)
-    axes[0].legend(loc="lower left")
+    if n <= 2:
+        axes[0].legend(loc="lower left")
+    else:  # a third of the width is too narrow to hold it over the lines
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncols=2)
     published = paper_results(r.summary)
-    cap = (f"Sample mean of the PSD of {comps[0]['name']} (left) and {comps[1]['name']} (right), at "
+    names = [c["name"] for c in comps]
+    which = (f"{names[0]}" if n == 1 else f"{names[0]} (left) and {names[1]} (right)" if n == 2
+             else ", ".join(names[:-1]) + f" and {names[-1]} (panels in that order)")
+    cap = (f"Sample mean of the PSD of {which}, at "
            f"d_init{_fmt_d(r.design('d_init'), _d_units(r.summary))} (dashed) and "
            f"d_opt{_fmt_d(r.design('d_opt'), _d_units(r.summary))} (solid): "
            "thick lines from the nonlinear time-domain runs (periodogram, the paper's method), thin lines "
            "from the frequency-domain solver where available"
            + (" (cf. the paper's Fig. 4)." if published is not None else "."))
     return fig, cap
+
+
+#: Fig. 4 draws a panel per performance component, up to this many.
+_MAX_PANELS = 6
+
+
+def _psd_fmax(r: _Results, f: np.ndarray) -> float:
+    """The upper end of Fig. 4's frequency axis [Hz]: the paper's 20 Hz (the reference road's band
+    ends at 17.3 Hz), or where the excitation's PSD ends, 15 % beyond, when that is higher (a
+    machine on a floor excited to 80 Hz was cut at 20 Hz), at most the PSDs' last frequency."""
+    top = float(np.max(f[np.isfinite(f)], initial=0.0))
+    fmax = 20.0
+    if r.has("road_f") and r.has("road_psd_target"):
+        fr = np.asarray(r.ds["road_f"].values, dtype=float).ravel()
+        s = np.asarray(r.ds["road_psd_target"].values, dtype=float).ravel()
+        if fr.shape == s.shape:
+            band = fr[np.isfinite(s) & (s > 0) & np.isfinite(fr)]
+            if band.size:
+                fmax = max(fmax, 1.15 * float(band.max()))
+    return min(fmax, top) or 20.0
 
 
 def _frequency_axis(r: _Results, dim: str) -> np.ndarray:
@@ -893,6 +930,18 @@ FIGURE_NAMES: tuple[str, ...] = tuple(s.name for s in _SPECS)
 FIGURE_TITLES: dict[str, tuple[str, str | None]] = {s.name: (s.title, s.paper) for s in _SPECS}
 
 
+def _case_title(name: str, r: _Results) -> str:
+    """A figure's short title for this study: :data:`FIGURE_TITLES`' (the reference study's)
+    where the study compares with the paper, else one that does not name the vehicle (a machine
+    on a vibrating floor has no seat, and a tabulated input PSD no road)."""
+    if paper_results(r.summary) is not None:
+        return FIGURE_TITLES[name][0]
+    road = r.speed() is not None
+    return {"fig2_road_psd": "Road elevation PSD" if road else "Input PSD",
+            "fig3_road_realisation": "Road realisation" if road else "Input realisation",
+            "fig4_acc_psd": "PSDs of the performance components"}.get(name, FIGURE_TITLES[name][0])
+
+
 # --------------------------------------------------------------------------- entry points
 
 
@@ -1031,8 +1080,9 @@ def make_figures(out_dir: str | Path, *, formats: Iterable[str] = _DEFAULT_FORMA
     -----
     The figures, in :data:`FIGURE_NAMES` order: ``fig2_road_psd`` (road PSD, periodogram of one
     realisation against the ISO 8608 target), ``fig3_road_realisation`` (the record and its
-    zoom on [0, 5] s), ``fig4_acc_psd`` (mean seat-acceleration PSDs at P1 and P2, time and
-    frequency domain, at d_init and d_opt), ``fig5_weighting`` (ISO 2631-1 Wk),
+    zoom on [0, 5] s), ``fig4_acc_psd`` (mean PSDs of the performance components, a panel each, up
+    to six: the seat accelerations at P1 and P2 on the reference study; time and frequency domain,
+    at d_init and d_opt; to 20 Hz, or past the end of the excitation's PSD when that is higher), ``fig5_weighting`` (ISO 2631-1 Wk),
     ``fig6_cost_map`` (filled contours of D(d3, d5) with d_init, d_opt and the paper's optimum),
     ``cost_decomposition`` (its variance and bias parts, Eq. 6), ``fig7_pdfs`` (kernel densities
     of G1 and G2, d_init dashed, d_opt solid, time-domain samples as rug marks),
@@ -1091,11 +1141,12 @@ def make_figures(out_dir: str | Path, *, formats: Iterable[str] = _DEFAULT_FORMA
             written[spec.name] = []
             for fmt in fmts:  # a stale file from an earlier run would contradict the note
                 (fig_dir / f"{spec.name}.{fmt}").unlink(missing_ok=True)
+    paper = paper_results(summary) is not None
     index = {
         "figures": {
             name: {
-                "title": FIGURE_TITLES[name][0],
-                "paper": FIGURE_TITLES[name][1],
+                "title": _case_title(name, results),
+                "paper": FIGURE_TITLES[name][1] if paper else None,
                 "caption": captions.get(name),
                 "files": [p.name for p in written[name]],
             }

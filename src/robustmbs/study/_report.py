@@ -656,7 +656,10 @@ def _section_figures(out: Path, index: Mapping[str, Any]) -> str:
         if name in skipped or not files:
             continue
         number += 1
+        # the study's own title (index.json: a user's case has no seat), else the reference one
         title, paper = FIGURE_TITLES[name]
+        title = str(entry.get("title") or title)
+        paper = entry.get("paper", paper)
         # the caption says which of the paper's figures it reproduces
         caption = entry.get("caption") or (f"{title} (cf. the paper's {paper})." if paper else f"{title}.")
         png, svg = out / "figures" / f"{name}.png", out / "figures" / f"{name}.svg"
