@@ -1082,7 +1082,8 @@ def make_figures(out_dir: str | Path, *, formats: Iterable[str] = _DEFAULT_FORMA
     realisation against the ISO 8608 target), ``fig3_road_realisation`` (the record and its
     zoom on [0, 5] s), ``fig4_acc_psd`` (mean PSDs of the performance components, a panel each, up
     to six: the seat accelerations at P1 and P2 on the reference study; time and frequency domain,
-    at d_init and d_opt; to 20 Hz, or past the end of the excitation's PSD when that is higher), ``fig5_weighting`` (ISO 2631-1 Wk),
+    at d_init and d_opt; to 20 Hz, or past the end of the excitation's PSD when that is higher),
+    ``fig5_weighting`` (ISO 2631-1 Wk),
     ``fig6_cost_map`` (filled contours of D(d3, d5) with d_init, d_opt and the paper's optimum),
     ``cost_decomposition`` (its variance and bias parts, Eq. 6), ``fig7_pdfs`` (kernel densities
     of G1 and G2, d_init dashed, d_opt solid, time-domain samples as rug marks),
