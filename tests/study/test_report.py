@@ -81,6 +81,22 @@ def test_every_figure_is_embedded_as_inline_svg(report):
     assert page.count("<figcaption>") == len(FIGURE_NAMES)
 
 
+def test_a_figure_redrawn_in_fewer_formats_is_shown_as_redrawn(tmp_path):
+    # make_figures(formats=("png",)) over a directory drawn in every format leaves the older SVGs
+    # (it deletes no file it did not write): the report embedded them, an older figure than the
+    # PNG beside it; it now embeds only the files index.json lists for the last drawing
+    out = tmp_path / "r"
+    _synthetic.write_results(out, keep=("weight_f", "weight_wk"))
+    make_figures(out, formats=("svg",))
+    make_figures(out, formats=("png",))
+    assert (out / "figures" / "fig5_weighting.svg").is_file()  # kept: the user may want it
+    page = write_report(out).read_text("utf-8")
+    p = _Collect()
+    p.feed(page)
+    assert not [a for t, a in p.tags if t == "svg"]
+    assert 'src="data:image/png;base64,' in page
+
+
 def test_table1_numbers_and_paper_values_are_shown(report):
     _, s, page = report
     text = html.unescape(page)
@@ -243,3 +259,7 @@ def test_an_optimum_on_a_bound_is_said_so():
     assert bounds_reached({"d_opt": [1.0]}) == [] and bounds_reached({**s, "d_opt": [1.0]}) == []
     text = html.unescape(_section_summary(s))
     assert "spring_rate is at its lower bound (10000 N/m)" in text and "damping is at" not in text
+    # the machine mount's stiffness at 1e5 N/m read "(1.00000e+05 N/m)" under "(100000, 668)"
+    case["design_variables"][1].update(lower=1e5, upper=6e5)
+    text = html.unescape(_section_summary({**s, "d_opt": [667.7, 1e5]}))
+    assert "= (668, 100000)" in text and "spring_rate is at its lower bound (100000 N/m)" in text

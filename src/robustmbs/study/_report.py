@@ -191,12 +191,18 @@ def _vector(x: Any) -> list[float] | None:
     return None
 
 
+def _dvalue(x: float) -> str:
+    """One design value: whole units from 100 up (a stiffness of 100000 N/m, not 1.00e+05), three
+    significant digits below."""
+    return f"{x:.0f}" if abs(x) >= 100 else _num(x, 3, zeros=False)
+
+
 def _design(d: Any, units: str = "N s/m") -> str:
     """'(532, 586) N s/m' for any number of components; "n/a" where missing."""
     v = _vector(d)
     if v is None:
         return "n/a"
-    return "(" + ", ".join(f"{x:.0f}" if abs(x) >= 100 else _num(x, 3, zeros=False) for x in v) + f") {units}"
+    return "(" + ", ".join(_dvalue(x) for x in v) + f") {units}"
 
 
 def _value(x: Any) -> str:
@@ -364,7 +370,7 @@ def _section_summary(s: Mapping[str, Any]) -> str:
             items.append(f"{sum(known)} of {len(known)} of the paper's Table 1 values lie in the computed 95 % "
                          "intervals.")
     for b in bounds_reached(s):
-        items.append(f"{b['name']} is at its {b['bound']} bound ({_value(b['value'])} {b['units']}): the optimum "
+        items.append(f"{b['name']} is at its {b['bound']} bound ({_dvalue(float(b['value']))} {b['units']}): the optimum "
                      "lies on the edge of the admissible designs, and a wider range may lower D further.")
     if _float(s.get("V")) is not None:
         items.append(f"Speed V = {_num(s.get('V'), 4)} m/s; seed {_value(s.get('seed'))}.")
@@ -662,13 +668,17 @@ def _section_figures(out: Path, index: Mapping[str, Any]) -> str:
         paper = entry.get("paper", paper)
         # the caption says which of the paper's figures it reproduces
         caption = entry.get("caption") or (f"{title} (cf. the paper's {paper})." if paper else f"{title}.")
-        png, svg = out / "figures" / f"{name}.png", out / "figures" / f"{name}.svg"
+        # only the files the last drawing wrote (index.json): an SVG left by an earlier
+        # make_figures in more formats would show an older figure than the PNG beside it
+        drawn = {ext: out / "figures" / f"{name}.{ext}" for ext in ("png", "svg")
+                 if f"{name}.{ext}" in files and (out / "figures" / f"{name}.{ext}").is_file()}
         links = " ".join(f'<a href="figures/{_e(f)}">{_e(Path(f).suffix[1:].upper())}</a>'
                          for f in files if not f.endswith(".svg") and (out / "figures" / f).is_file())
-        inline = _inline_svg(svg, title) if svg.is_file() else None
+        inline = _inline_svg(drawn["svg"], title) if "svg" in drawn else None
         if inline is not None:
             img = inline
-        elif png.is_file():
+        elif "png" in drawn:
+            png = drawn["png"]
             data = base64.b64encode(png.read_bytes()).decode("ascii")
             img = f'<img src="data:image/png;base64,{data}" alt="{_e(title)}" width="960">'
         else:
