@@ -370,8 +370,9 @@ def _section_summary(s: Mapping[str, Any]) -> str:
             items.append(f"{sum(known)} of {len(known)} of the paper's Table 1 values lie in the computed 95 % "
                          "intervals.")
     for b in bounds_reached(s):
-        items.append(f"{b['name']} is at its {b['bound']} bound ({_dvalue(float(b['value']))} {b['units']}): the optimum "
-                     "lies on the edge of the admissible designs, and a wider range may lower D further.")
+        items.append(f"{b['name']} is at its {b['bound']} bound ({_dvalue(float(b['value']))} {b['units']}): "
+                     "the optimum lies on the edge of the admissible designs, and a wider range may lower D "
+                     "further.")
     if _float(s.get("V")) is not None:
         items.append(f"Speed V = {_num(s.get('V'), 4)} m/s; seed {_value(s.get('seed'))}.")
     return (f'<div class="box" id="summary">{answer}<ul>' + "".join(f"<li>{_e(i)}</li>" for i in items)
