@@ -621,3 +621,55 @@ def test_the_slices_of_three_design_variables_colour_decades_on_a_log_scale():
             norms[(ax.get_xlabel()[0], ax.get_ylabel()[0])] = isinstance(filled[0].norm, LogNorm)
     assert norms == {("a", "b"): True, ("a", "c"): True, ("b", "c"): False}, norms
     assert "pair of the 3 design variables" in caption
+
+
+def _overlapping_tick_labels(fig) -> list[str]:
+    """The axes whose visible x tick labels overlap one another, after a draw."""
+    fig.draw_without_rendering()
+    bad = []
+    for ax in fig.axes:
+        if not ax.get_visible():
+            continue
+        boxes = [t.get_window_extent() for t in ax.get_xticklabels() if t.get_visible() and t.get_text()]
+        boxes.sort(key=lambda b: b.x0)
+        if any(a.x1 > b.x0 + 0.5 for a, b in itertools.pairwise(boxes)):
+            bad.append(ax.get_xlabel())
+    return bad
+
+
+def test_a_machine_on_mounts_has_readable_pdfs_and_robustness(tmp_path):
+    # The machine-mount example: three components of very different magnitudes (a travel near
+    # 2.2e-4 m, whose plain tick labels "0.00020 0.00022" ran into each other on a third-width
+    # panel) and two design variables of two units (a stiffness at 1e5 N/m and a damping near
+    # 670 N s/m on one axis: the damping a flat line at zero). Now ticks in powers of ten past
+    # [1e-3, 1e4], each design variable drawn as its place in its range, and a legend that fits.
+    rng = np.random.default_rng(3)
+    summary = {"case": {
+        "design_variables": [{"name": "mount_stiffness", "units": "N/m", "lower": 1e5, "upper": 6e5},
+                             {"name": "mount_damping", "units": "N s/m", "lower": 200.0, "upper": 8000.0}],
+        "performance": [{"name": "vibration", "units": "m/s^2"}, {"name": "mount_force", "units": "N"},
+                        {"name": "mount_travel", "units": "m"}]},
+        "d_init": [2e5, 2000.0], "d_opt": [1e5, 667.7]}
+    scale = np.array([0.6, 60.0, 2.2e-4])
+    # the travel barely moves between the designs (2.17e-4 and 2.31e-4 m in the example)
+    ds = xr.Dataset({"G_init": (("sample", "g"), scale * rng.normal(1.0, 0.03, (200, 3))),
+                     "G_opt": (("sample", "g"), [0.5, 0.5, 1.06] * scale * rng.normal(1.0, 0.03, (200, 3))),
+                     "rob_level": ("level", [0.0, 1.0, 2.0]), "rob_D_opt": ("level", [0.2, 0.201, 0.212]),
+                     "rob_d_opt": (("level", "k"), [[1e5, 690.0], [1e5, 668.0], [1e5, 640.0]])})
+    import matplotlib as mpl
+
+    from robustmbs.study import _figures
+
+    r = _figures._Results(summary, ds)
+    with mpl.rc_context(_figures._RC):
+        pdfs, _ = _figures._fig7_pdfs(r)
+        rob, cap = _figures._fig_robustness(r)
+        assert _overlapping_tick_labels(pdfs) == []
+        a0 = rob.axes[0]
+        y = [ln.get_ydata() for ln in a0.get_lines()]
+        np.testing.assert_allclose(y[0], 0.0)
+        np.testing.assert_allclose(y[1], (np.array([690.0, 668.0, 640.0]) - 200.0) / 7800.0)
+        assert "place in its range" in a0.get_ylabel() and "0 at the lower bound" in cap
+        rob.draw_without_rendering()
+        legend, figure = rob.legends[0].get_window_extent(), rob.bbox
+        assert figure.x0 <= legend.x0 and legend.x1 <= figure.x1  # it was wider than the figure

@@ -55,6 +55,9 @@ _RC: dict[str, Any] = {
     "grid.alpha": 0.3,
     "grid.linewidth": 0.5,
     "savefig.dpi": _DPI,
+    # tick values outside [1e-3, 1e4] in powers of ten: a travel of 0.00022 m as plain decimals
+    # ran into its neighbours on a third-width panel, a density of 120000 1/m spelled out
+    "axes.formatter.limits": (-3, 4),
     # SVG text stays text (crisp, searchable, small) and ids are reproducible between runs
     "svg.fonttype": "none",
     "svg.hashsalt": "robustmbs",
@@ -140,6 +143,25 @@ def bounds_reached(summary: Mapping[str, Any]) -> list[dict[str, Any]]:
             if abs(v - b) <= tol:
                 out.append({"name": str(item.get("name")), "units": str(item.get("units") or "-"),
                             "bound": which, "value": b})
+    return out
+
+
+def design_ranges(summary: Mapping[str, Any]) -> list[tuple[float, float]] | None:
+    """(lower, upper) of every design variable, from ``summary["case"]``; None where any is
+    missing or not a finite, increasing pair."""
+    case = summary.get("case")
+    items = case.get("design_variables") if isinstance(case, Mapping) else None
+    if not isinstance(items, list) or not items:
+        return None
+    out = []
+    for item in items:
+        try:
+            lo, hi = float(item["lower"]), float(item["upper"])
+        except (KeyError, TypeError, ValueError):
+            return None
+        if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+            return None
+        out.append((lo, hi))
     return out
 
 
@@ -292,7 +314,12 @@ def _fmt_d(d: np.ndarray | None, units: str = "") -> str:
     significant digits (a rest length of 0.35 m is not "0")."""
     if d is None:
         return ""
-    return " = (" + ", ".join(f"{x:.0f}" if abs(x) >= 100 else f"{x:.3g}" for x in d) + f") {units}".rstrip()
+    return " = (" + ", ".join(_dvalue(x) for x in d) + f") {units}".rstrip()
+
+
+def _dvalue(x: float) -> str:
+    """A design value: whole units from 100 up, three significant digits below."""
+    return f"{x:.0f}" if abs(x) >= 100 else f"{x:.3g}"
 
 
 def _track(r: _Results, default: str) -> str:
@@ -853,15 +880,31 @@ def _fig_robustness(r: _Results) -> tuple[Figure, str]:
     published = paper_results(r.summary)
     paper_d = None if published is None or published.get("d_opt") is None else list(published["d_opt"])
     styles = (("tab:blue", "o"), ("tab:orange", "s"), ("tab:green", "^"), ("tab:purple", "D"))
+    units = {v["units"] for v in dvars}
+    # variables of different units (a stiffness near 1e5 N/m beside a damping near 700 N s/m)
+    # share no scale: each is drawn as its place in its admissible range, which says too
+    # whether it moves towards a bound
+    ranges = design_ranges(r.summary) if len(units) > 1 else None
+    if ranges is not None and len(ranges) != len(dvars):
+        ranges = None
     for k, v in enumerate(dvars):
         colour, marker = styles[k % len(styles)]
-        a0.plot(lev, dopt[:, k], marker=marker, color=colour, label=v["name"])
-        if paper_d is not None and len(paper_d) == len(dvars):
+        if ranges is None:
+            a0.plot(lev, dopt[:, k], marker=marker, color=colour, label=v["name"])
+        else:
+            lo, hi = ranges[k]
+            a0.plot(lev, (dopt[:, k] - lo) / (hi - lo), marker=marker, color=colour,
+                    label=f"{v['name']} in [{_dvalue(lo)}, {_dvalue(hi)}] {_tex_units(v['units'])}")
+        if paper_d is not None and len(paper_d) == len(dvars) and ranges is None:
             a0.plot(ref_level, paper_d[k], marker="X", ms=8, mfc=colour, mec="k", ls="none",
                     label=f"paper {v['name']} = {paper_d[k]:.0f} (level {ref_level:g})")
-    a0.set_xlabel("uncertainty level [-] (x nominal dispersion)")
-    units = {v["units"] for v in dvars}
-    a0.set_ylabel(f"optimal design [{_tex_units(units.pop()) if len(units) == 1 else 'own units'}]")
+    # short enough for a half-width panel ("[-] (x nominal dispersion)" ran past the right edge)
+    a0.set_xlabel("uncertainty level [x nominal dispersion]")
+    if ranges is not None:
+        a0.set_ylim(-0.05, 1.05)
+        a0.set_ylabel("optimal design, place in its range [-]")
+    else:
+        a0.set_ylabel(f"optimal design [{_tex_units(units.pop()) if len(units) == 1 else 'own units'}]")
     a0.set_title("Optimum d_opt vs uncertainty level")
     errs = _err(r, "rob_D_opt", ldim, D)
     a1.errorbar(lev, D, yerr=errs, fmt="o-", color="tab:red", capsize=3, ms=4,
@@ -873,15 +916,18 @@ def _fig_robustness(r: _Results) -> tuple[Figure, str]:
         dodge = 0.015 * (float(np.ptp(lev)) or 1.0)
         a1.errorbar(lev + dodge, Dr, yerr=_err(r, "rob_D_ref", ldim, Dr), fmt="s--", color="0.3", capsize=3, ms=4,
                     label=f"D(d_opt of level {ref_level:g}), 95 % CI")
-    a1.set_xlabel("uncertainty level [-] (x nominal dispersion)")
+    a1.set_xlabel("uncertainty level [x nominal dispersion]")
     a1.set_ylabel(f"cost D [{r.units('rob_D_opt', 'm$^2$/s$^4$')}]")
     a1.set_title("Cost at the optimum vs level")
     # one legend for both panels, below them: inside, "best" still covered a design's marker
     h0, l0 = a0.get_legend_handles_labels()
     h1, l1 = a1.get_legend_handles_labels()
-    fig.legend(h0 + h1, l0 + l1, loc="outside lower center", ncols=3)
+    # three columns where they fit the width (about 100 characters at this size), else two
+    fig.legend(h0 + h1, l0 + l1, loc="outside lower center", ncols=3 if 3 * max(map(len, l0 + l1)) <= 100 else 2)
+    place = ("" if ranges is None else
+             ", each variable as its place in its admissible range, 0 at the lower bound and 1 at the upper")
     cap = ("Robustness of the optimum to the level of uncertainty (every dispersion scaled by the level): "
-           "the optimal design at each level (left), and the cost there with its 95 % confidence interval, "
+           f"the optimal design at each level (left{place}), and the cost there with its 95 % confidence interval, "
            f"beside the cost of the level-{ref_level:g} optimum evaluated at each level (right).")
     return fig, cap
 
