@@ -246,8 +246,8 @@ def test_cost_map_markers_are_named_outside_the_axes(results):
     assert any(n.startswith("d_opt = (702, 655)") for n in names) and any(n.startswith("paper d_opt") for n in names)
     box = ax.get_window_extent()
     assert legend.get_window_extent().y1 <= box.y0 + 1.0  # below the axes, not over them
-
-
+    # an optimum on a bound sits on the axes' edge: its marker is not clipped to a quarter
+    assert _marked(ax) and not any(ln.get_clip_on() for ln in ax.get_lines())
 
 
 def _marked(ax) -> list[str]:

@@ -674,7 +674,9 @@ def _mark_designs(ax: Any, r: _Results, *, paper: bool = True) -> None:
     for label, d, style in marks:
         if d is None or d.size < 2:
             continue
-        ax.plot(d[0], d[1], ls="none", label=f"{label}{_fmt_d(d, units)}", **style)
+        # not clipped: an optimum on a bound of the box sits on the axes' edge (the machine
+        # mount's in a corner showed a quarter of its star)
+        ax.plot(d[0], d[1], ls="none", label=f"{label}{_fmt_d(d, units)}", clip_on=False, **style)
 
 
 def _fig6_cost_map(r: _Results) -> tuple[Figure, str]:
@@ -729,7 +731,7 @@ def _cost_map_slices(r: _Results) -> tuple[Figure, str]:
         for d, style in ((d_init, {"marker": "o", "ms": 7, "mfc": "white", "mec": "k"}),
                          (d_opt, {"marker": "*", "ms": 10, "mfc": "tab:red", "mec": "k"})):
             if d is not None and d.size == len(names):
-                ax.plot(d[i], d[j], ls="none", **style)
+                ax.plot(d[i], d[j], ls="none", clip_on=False, **style)
         ax.set_xlabel(_label(dv[i]))
         ax.set_ylabel(_label(dv[j]))
     for ax in axes[len(pairs):]:
