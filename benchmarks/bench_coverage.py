@@ -15,7 +15,9 @@ over the replications (the trailing axis):
 * a paired difference D(b) - D(a) with G_b = 0.9 G_a + 0.3 sigma (common random numbers):
   Hall's interval on Y_b - Y_a, the rule of ``paired_difference``;
 * multi-fidelity mean, variance and D of a high-fidelity X from N paired samples of
-  lo = X (1 + 0.01 e) (a cheap model within about 1 %) and m = 10 N extra lo samples:
+  lo = X (1 + 0.01 e) (a cheap model within about 1 %) and m = 10 N extra lo samples, and
+  the variance of hi = X + 1.5 sigma e from N paired samples of lo = X (rho about 0.55: the
+  time path's record noise beside the frequency path's exact PSD):
   ``multifidelity_mean`` / ``multifidelity_variance`` (D: ``multifidelity_cost``'s rule, the
   mean on Y); the median variance reduction factor is printed beside;
 * Sobol indices of the Ishigami function (first-order and total, 3 inputs) from
@@ -120,6 +122,11 @@ def scalar_rows(law: str, n: int, R: int, rng: np.random.Generator) -> dict[str,
     out["multi-fidelity mean"] = cell(covered(mf.ci_low, mf.ci_high, mu)) + vrf(mf)
     mv = multifidelity_variance(u[:n], lo_all[:n], lo_all[n:], CONF)
     out["multi-fidelity variance"] = cell(covered(mv.ci_low, mv.ci_high, var)) + vrf(mv)
+    # ... and a cheap model that misses much of the expensive one's spread: hi = lo + 1.5 sd e
+    # (rho about 0.55), as the time path's record noise beside the exact-PSD frequency path
+    hi_far = u[:n] + 1.5 * sd * rng.standard_normal(u[:n].shape)
+    mw = multifidelity_variance(hi_far, u[:n], u[n:], CONF)
+    out["multi-fidelity variance, rho 0.55"] = cell(covered(mw.ci_low, mw.ci_high, 3.25 * var)) + vrf(mw)
     Gu, _, _ = draw(law, rng, (n + m, R, 2))
     Gl = Gu * (1.0 + 0.01 * rng.standard_normal(Gu.shape))
     Yh = np.sum((Gu[:n] - target) ** 2, axis=-1)

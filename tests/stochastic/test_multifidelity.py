@@ -118,6 +118,30 @@ def test_variance_interval_covers_with_a_close_cheap_model():
     assert np.median(e.variance_reduction) > 5
 
 
+@pytest.mark.parametrize("n", [8, 16])
+def test_variance_interval_covers_with_a_cheap_model_that_misses_much_of_the_spread(n):
+    # hi = lo + 1.5 sd e (rho about 0.55), as the time path's record noise beside the frequency
+    # path's exact PSD, at the study's time-sample counts: Var hi = 3.25 * 0.04. The delta-method
+    # interval covered 0.81 (n = 8) and 0.87 (n = 16). Calibrated on Bonett's interval of the
+    # expensive samples, about 0.935 at both (0.92-0.95 over five seeds; bench_coverage.py:
+    # 0.934 and 0.938 at n = 16 and 50 over 4000 replications): a little under the nominal
+    # level with a coefficient from so few pairs, so asserted above 0.935 less the binomial
+    # tolerance. Its median variance reduction is near 1 (the cheap model cannot sharpen a
+    # spread it does not see).
+    rng = np.random.default_rng(40 + n)
+    u = rng.normal(1.0, 0.2, size=(n + 192, R))
+    hi = u[:n] + 1.5 * 0.2 * rng.standard_normal((n, R))
+    e = multifidelity_variance(hi, u[:n], u[n:])
+    cover = np.mean((e.ci_low <= 0.13) & (0.13 <= e.ci_high))
+    assert cover > 0.935 - TOL, cover
+    assert 0.7 < np.median(e.variance_reduction) < 1.3
+    # the interval and the standard error agree: the reduction is that of the interval's width
+    # (on the log scale, where the estimate is positive)
+    ok = e.ci_low > 0
+    w = np.log(e.ci_high[ok] / e.ci_low[ok]) / np.log(e.plain.ci_high[ok] / e.plain.ci_low[ok])
+    np.testing.assert_allclose(w, 1.0 / np.sqrt(e.variance_reduction[ok]), rtol=1e-9)
+
+
 def test_cost_uses_Y_as_its_own_control_variate_and_drops_failed_rows():
     rng = np.random.default_rng(6)
     G = rng.normal(0.8, 0.07, size=(116, 2))

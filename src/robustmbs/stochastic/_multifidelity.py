@@ -258,15 +258,26 @@ def multifidelity_variance(
     ``v = (y - mu_y)^2``, so ``beta = Cov(u, v) / Var(v)``, estimated on the paired
     samples. As for the mean, ``Var(V)`` is about ``sigma_r^2 / n (1 + (m/N)^2 (1/n + 1/m))
     + beta^2 Var(s_{y,N}^2)``, ``r`` the residual of ``u`` regressed on ``v`` (estimated with
-    divisor n - 2) and ``Var(s_{y,N}^2)`` the square of :func:`variance_estimate`'s standard
-    error on all ``N`` cheap samples (Bonett's kurtosis estimate). The estimated ``beta``
-    leaves a bias of order 1/n, against a standard error of order n^(-1/2);
-    bench_coverage.py measures the coverage with it. The interval is on the log scale,
-    ``V exp(-/+ t se / V)`` (Student's quantile, Welch-Satterthwaite degrees of freedom),
-    where the law of a variance is nearly symmetric; symmetric on the natural scale if
-    ``V <= 0`` (possible only with a coefficient far from its optimum). Under skew the
-    cheap variance's own standard error is optimistic (see :func:`variance_estimate`), and
-    so is this one's.
+    divisor n - 2) and ``Var(s_{y,N}^2)`` the variance of the squared deviations of all ``N``
+    cheap samples over ``N``. The estimated ``beta``
+    leaves a bias of order 1/n, against a standard error of order n^(-1/2).
+
+    The interval is calibrated on the high-fidelity samples' own: with ``r`` the ratio of
+    the estimator's delta-method standard error above to that of the plain ``s_x^2`` by the
+    same rule (``sqrt(Var(u) / n)``, on the same squared deviations), the log-scale half-widths
+    of :func:`variance_estimate`'s (Bonett's) interval of ``s_x^2`` are scaled by ``r`` about
+    ``ln V``; ``stderr`` is ``r`` times that estimate's standard error, and
+    ``variance_reduction = 1 / r^2``. In the ratio the two estimates' common small-sample
+    error largely cancels. The delta-method standard error alone underestimates at small
+    ``n`` (the variance of the squared deviations, from ``n`` of them, is mostly
+    underestimated): its interval ``V exp(-/+ t se / V)`` covered, where the cheap model
+    explains a third of the expensive one's variance (``hi = lo + 1.5 sd e``, rho 0.55;
+    benchmarks/bench_coverage.py, 4000 replications, n = 16 / 50 / 200), 0.872 / 0.920 /
+    0.950 for normal samples, 0.863 / 0.915 / 0.939 for Gamma(4) and 0.850 / 0.894 / 0.933
+    for lognormal(0, 0.5); the calibrated one 0.934 / 0.938 / 0.956, 0.930 / 0.939 / 0.945
+    and 0.917 / 0.923 / 0.941. With a cheap model within 1 % it covers 0.944-0.972 (it was
+    0.910-0.956). Symmetric on the natural scale, ``V -/+ z stderr``, if ``V <= 0``
+    (possible only with a coefficient far from its optimum).
 
     References
     ----------
@@ -307,13 +318,26 @@ def multifidelity_variance(
     # samples, whose standard error is variance_estimate's on them (Bonett's kurtosis).
     see = np.maximum(suu - beta * suv, 0.0) / (n - 2)
     a = see / n * (1.0 + (m / N) ** 2 * (1.0 / n + 1.0 / m))
-    se_all = np.asarray(variance_estimate(all_lo, c).stderr, dtype=float).reshape(-1)
-    b = beta * beta * se_all**2
-    se = np.sqrt(a + b)
-    q = stats.t.ppf(0.5 + 0.5 * c, _welch_df(a, n - 2.0, b, N - 1.0))
+    # the cheap variance over all N samples, by the same delta rule as the rest (a ratio of
+    # like with like below): the variance of its squared deviations over N
+    v_all = (all_lo - all_lo.mean(axis=0)) ** 2
+    b = beta * beta * v_all.var(axis=0, ddof=1) / N
+    # r: this estimator's delta-method standard error over the plain s_x^2's by the same rule
+    # (the variance of u over n); its interval is the plain (Bonett) one of s_x^2, its
+    # log-scale half-widths scaled by r (Notes: the delta method alone undercovered, 0.81 at
+    # n = 8 and 0.87 at n = 16; the two parts calibrated apart, 0.89-0.92 where the cheap
+    # model explains little of the variance)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(suu > 0.0, np.sqrt((a + b) / (suu / (n - 1.0) / n)), 0.0)
+    s2 = np.asarray(plain.value, dtype=float).reshape(-1)
+    p_lo = np.asarray(plain.ci_low, dtype=float).reshape(-1)
+    p_hi = np.asarray(plain.ci_high, dtype=float).reshape(-1)
+    se = r * np.asarray(plain.stderr, dtype=float).reshape(-1)
+    pos = (value > 0.0) & (p_lo > 0.0) & (s2 > 0.0)
+    z = stats.norm.ppf(0.5 + 0.5 * c)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        w = np.exp(q * se / value)
-    pos = value > 0.0
-    lo_b = np.where(pos, value / w, value - q * se)
-    hi_b = np.where(pos, value * w, value + q * se)
+        lo_w = np.where(pos, np.log(s2 / p_lo), 0.0)
+        hi_w = np.where(pos, np.log(p_hi / s2), 0.0)
+        lo_b = np.where(pos, value * np.exp(-r * lo_w), value - z * se)
+        hi_b = np.where(pos, value * np.exp(r * hi_w), value + z * se)
     return _finish(value, se, lo_b, hi_b, n, m, c, beta, rho, plain, tail)
