@@ -60,6 +60,12 @@ moves little because most of LLVM's time is machine code (at ``NUMBA_OPT=0`` it 
 rest is numba's own typing and lowering (a cProfile of the equilibrium's job: type inference
 and lowering spread over some 40 functions and 15,000 IR instructions, no single hot spot).
 
+And (2026-12-21, load 0.3-1.4, the frequency path's job, a fresh cache each): the frequency
+path's two middle levels (``sample_blocks``, ``modal_form``) inlined into their callers
+(``inline="always"``), to spare their modules' separate optimisation and machine code: 59.9 and
+53.4 s of compile against 45.6 s for the source as it is (one run that morning): worse, since
+the inlined levels are typed again in each of their two callers. Not adopted.
+
 Usage::
 
     python benchmarks/bench_compile.py                              # both jobs, default settings
