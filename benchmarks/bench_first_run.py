@@ -14,6 +14,9 @@ the waits for the kernels; the load is sampled during each run, its own processe
 ==============================  =====  ======  =========  ==================================
 run                             load   wall    stages     compile-ahead
 ==============================  =====  ======  =========  ==================================
+first (empty cache), e68d5ec    0.2-2  139 s   132 s      90 s beside the stages (equilibrium
+                                                          42 s then time 44 s; frequency 55 s)
+second (cache warm), e68d5ec    1.6-2  70 s    64 s       none
 first (empty cache), ec8c0da    0.6-2  130 s   123 s      85 s beside the stages (equilibrium
                                                           44 s then time 38 s; frequency 54 s)
 second (cache warm), ec8c0da    1.9-2  68 s    63 s       none
