@@ -7,7 +7,7 @@ fresh ``pip install``), the second finds the first one's. ``--compare`` adds a f
 as before issue 14), in its own empty cache. Stage times come from each run's summary.json.
 
 Measured (``--clone`` or the working tree, the reference study, this project's 2-core machine,
-2026-12-20 and (the first pair, a quiet machine, the working tree at ec8c0da) 2026-12-21, shared
+2026-12-20 and (the first two pairs, a quiet machine, the trees at e68d5ec and ec8c0da) 2026-12-21, shared
 with other work; wall times, stage times from summary.json; "stages" of a first run include
 the waits for the kernels; the load is sampled during each run, its own processes included):
 
