@@ -598,9 +598,10 @@ def test_cost_map_with_zeros_negatives_or_nan_is_linear(case):
 
 def test_the_slices_of_three_design_variables_colour_decades_on_a_log_scale():
     # A map over three or more design variables is drawn as slices through its best point; they
-    # follow the cost maps' colour rule: on a log scale where a slice spans more than a decade
-    # (the valley around the optimum, the part a designer reads, was one linear colour), linear
-    # where it does not (here the (b, c) slice: 1.5 to 3, against 1.5 to 1000 for the others)
+    # follow the cost maps' colour rule, on a log scale where D spans more than a decade (the
+    # valley around the optimum, the part a designer reads, was one linear colour), on one scale
+    # with one colour bar (they are cuts of one D; a bar per panel left three panels a sliver
+    # each). Here the (b, c) slice spans 1.5 to 3 and the others 1.5 to 1000.
     import matplotlib as mpl
     from matplotlib.colors import LogNorm
 
@@ -618,8 +619,13 @@ def test_the_slices_of_three_design_variables_colour_decades_on_a_log_scale():
     for ax in fig.axes:
         filled = [c for c in ax.collections if getattr(c, "filled", False)]
         if filled:
-            norms[(ax.get_xlabel()[0], ax.get_ylabel()[0])] = isinstance(filled[0].norm, LogNorm)
-    assert norms == {("a", "b"): True, ("a", "c"): True, ("b", "c"): False}, norms
+            n = filled[0].norm
+            norms[(ax.get_xlabel()[0], ax.get_ylabel()[0])] = (type(n).__name__, n.vmin, n.vmax)
+    assert list(norms) == [("a", "b"), ("a", "c"), ("b", "c")]
+    hi = max(D[:, :, 0].max(), D[:, 0, :].max(), D[0].max())  # the slices through the best point (1, 1, 1)
+    assert set(norms.values()) == {("LogNorm", 1.5, hi)}
+    assert isinstance(fig.axes[0].collections[0].norm, LogNorm)
+    assert sum(ax.get_label() == "<colorbar>" for ax in fig.axes) == 1
     assert "pair of the 3 design variables" in caption
 
 

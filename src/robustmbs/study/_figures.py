@@ -622,13 +622,18 @@ def _log_ticks(lo: float, hi: float, most: int = 8) -> list[float]:
 
 
 def _contours(fig: Figure, ax: Any, x: np.ndarray, y: np.ndarray, z: np.ndarray, label: str,
-               bins: int = 20) -> None:
+               bins: int = 20, *, limits: tuple[float, float] | None = None,
+               colorbar_axes: Any = None) -> None:
     """Filled contours of ``z`` (x, y) with a colour bar, on a log scale where z spans more than
-    :data:`_LOG_SPAN` (the cost maps and the slices of three or more design variables alike)."""
+    :data:`_LOG_SPAN` (the cost maps and the slices of three or more design variables alike).
+
+    ``limits``: the colour scale's (lo, hi), z's own range by default; ``colorbar_axes``: the
+    axes the colour bar serves (``ax`` by default; several panels on one scale share one), False
+    for none."""
     zm = np.ma.masked_invalid(z.T)  # contourf wants [y, x]
     if zm.count() == 0:
         raise _Skip("the cost map holds no finite value")
-    lo, hi = float(zm.min()), float(zm.max())
+    lo, hi = (float(zm.min()), float(zm.max())) if limits is None else limits
     ax.grid(False)  # grid lines over filled contours read as contour lines
     log = lo > 0 and hi > _LOG_SPAN * lo
     if log:
@@ -644,7 +649,9 @@ def _contours(fig: Figure, ax: Any, x: np.ndarray, y: np.ndarray, z: np.ndarray,
         ax.contour(x, y, zm, levels=levels[::2], colors="k", linewidths=0.3, alpha=0.5)
     else:  # a flat map has no contour levels
         cs = ax.pcolormesh(x, y, zm, cmap="viridis", shading="nearest")
-    cb = fig.colorbar(cs, ax=ax, label=label)
+    if colorbar_axes is False:  # a panel of a shared scale: another call draws its bar
+        return
+    cb = fig.colorbar(cs, ax=ax if colorbar_axes is None else colorbar_axes, label=label)
     if log:  # round values label the log colour bar (the levels themselves are not round)
         ticks = _log_ticks(lo, hi)
         cb.set_ticks(ticks, labels=[f"{t:g}" for t in ticks])
@@ -724,10 +731,14 @@ def _cost_map_slices(r: _Results) -> tuple[Figure, str]:
     axes = np.atleast_1d(axes).ravel()
     unit = r.units("map_D", "m$^2$/s$^4$")
     d_init, d_opt = r.design("d_init"), r.design("d_opt")
-    for ax, (i, j) in zip(axes, pairs, strict=False):
-        idx = [slice(None) if k in (i, j) else best[k] for k in range(len(names))]
-        # each slice on its own scale: a slice far from the optimum may span decades, another not
-        _contours(fig, ax, grids[i], grids[j], D[tuple(idx)], f"D [{unit}]", bins=12)
+    cuts = [D[tuple(slice(None) if k in (i, j) else best[k] for k in range(len(names)))] for i, j in pairs]
+    # one colour scale and one colour bar for every slice: they are cuts of one D, and a bar per
+    # panel left three panels a sliver each
+    lims = (float(min(np.nanmin(c) for c in cuts)), float(max(np.nanmax(c) for c in cuts)))
+    shown = list(axes[:len(pairs)])
+    for n_ax, (ax, (i, j), z) in enumerate(zip(axes, pairs, cuts, strict=False)):
+        _contours(fig, ax, grids[i], grids[j], z, f"D [{unit}]", bins=12, limits=lims,
+                  colorbar_axes=shown if n_ax == len(pairs) - 1 else False)
         for d, style in ((d_init, {"marker": "o", "ms": 7, "mfc": "white", "mec": "k"}),
                          (d_opt, {"marker": "*", "ms": 10, "mfc": "tab:red", "mec": "k"})):
             if d is not None and d.size == len(names):
