@@ -59,7 +59,8 @@ def test_nothing_starts_when_every_kernel_is_cached(monkeypatch):
 
 
 def test_cache_check_reads_numba_index():
-    # after the in-process jobs above (or any earlier run) the kernels have a cache index
+    # whatever the cache holds (under pytest -n auto the jobs above may run in another worker),
+    # the check answers a bool and never raises
     assert isinstance(_warmup.kernels_cached("frequency path"), bool)
     assert _warmup.kernels_cached("no such job") is False  # anything unexpected: not cached
 

@@ -252,9 +252,9 @@ def _design(text: str | None) -> list[float] | None:
 def _dv(x: Any) -> str:
     """A design value to four significant digits, without an exponent from 1e4 to 1e9: a
     stiffness of 100000 N/m read "1e+05" beside the "100000 N/m" of the line under it."""
-    x = float(x)
+    x = float(f"{float(x):.4g}")  # rounded first: 9999.7 is 10000, not "1e+04"
     if np.isfinite(x) and 1e4 <= abs(x) < 1e9:
-        return f"{round(x, 3 - int(np.floor(np.log10(abs(x))))):.0f}"
+        return f"{x:.0f}"
     return f"{x:.4g}"
 
 

@@ -135,11 +135,31 @@ def test_variance_interval_covers_with_a_cheap_model_that_misses_much_of_the_spr
     cover = np.mean((e.ci_low <= 0.13) & (0.13 <= e.ci_high))
     assert cover > 0.935 - TOL, cover
     assert 0.7 < np.median(e.variance_reduction) < 1.3
-    # the interval and the standard error agree: the reduction is that of the interval's width
-    # (on the log scale, where the estimate is positive)
-    ok = e.ci_low > 0
-    w = np.log(e.ci_high[ok] / e.ci_low[ok]) / np.log(e.plain.ci_high[ok] / e.plain.ci_low[ok])
-    np.testing.assert_allclose(w, 1.0 / np.sqrt(e.variance_reduction[ok]), rtol=1e-9)
+    # the standard error describes the estimate's spread over the replications (seen: its root
+    # mean square 0.93 and 1.05 times the standard deviation of the estimates at n = 16 and 8)
+    ratio = np.sqrt(np.mean(e.stderr**2)) / np.std(e.value)
+    assert 0.8 < ratio < 1.25, ratio
+
+
+def test_variance_without_a_usable_control_variate_is_the_plain_estimate():
+    # V <= 0 (a coefficient from very few pairs far off: V -/+ z se then covered the truth a
+    # quarter of the time) and a constant cheap output (beta = 0, where r > 1 only widened the
+    # plain interval) give the plain estimate and interval, with no reduction claimed
+    rng = np.random.default_rng(9)
+    u = rng.normal(1.0, 0.2, size=(4 + 200, R))
+    hi = u[:4] + 1.5 * 0.2 * rng.standard_normal((4, R))
+    e = multifidelity_variance(hi, u[:4], u[4:])
+    s2 = hi.var(axis=0, ddof=1)
+    fell_back = e.value == s2
+    assert 0.02 < fell_back.mean() < 0.3  # about a tenth of the runs at n = 4
+    assert np.all(e.value > 0)
+    np.testing.assert_array_equal(e.ci_low[fell_back], e.plain.ci_low[fell_back])
+    np.testing.assert_array_equal(e.ci_high[fell_back], e.plain.ci_high[fell_back])
+    np.testing.assert_array_equal(e.variance_reduction[fell_back], 1.0)
+    flat = multifidelity_variance(hi[:, 0], np.full(4, 2.0), np.full(50, 2.0))
+    plain = variance_estimate(hi[:, 0])
+    assert (flat.value, flat.ci_low, flat.ci_high, flat.variance_reduction) == \
+        (plain.value, plain.ci_low, plain.ci_high, 1.0)
 
 
 def test_cost_uses_Y_as_its_own_control_variate_and_drops_failed_rows():

@@ -679,3 +679,20 @@ def test_a_machine_on_mounts_has_readable_pdfs_and_robustness(tmp_path):
         rob.draw_without_rendering()
         legend, figure = rob.legends[0].get_window_extent(), rob.bbox
         assert figure.x0 <= legend.x0 and legend.x1 <= figure.x1  # it was wider than the figure
+
+
+def test_psd_panels_stop_at_six_and_say_so():
+    # seven components: six panels (two rows of three), and the caption says which were drawn
+    import matplotlib as mpl
+
+    from robustmbs.study import _figures
+
+    f = np.linspace(0.0, 40.0, 401)
+    a = np.tile(1e-2 / (1.0 + f**2), (7, 1))
+    ds = xr.Dataset({"acc_f": ("f_acc", f), "acc_psd_init": (("point", "f_acc"), a),
+                     "acc_psd_opt": (("point", "f_acc"), 0.5 * a)})
+    summary = {"case": {"performance": [{"name": f"g{k}", "units": "m/s^2"} for k in range(7)]}}
+    with mpl.rc_context(_figures._RC):
+        fig, cap = _figures._fig4_acc_psd(_figures._Results(summary, ds))
+    assert [ax.get_title() for ax in fig.axes if ax.get_visible()] == [f"g{k}" for k in range(6)]
+    assert "the first 6 of the 7 components" in cap

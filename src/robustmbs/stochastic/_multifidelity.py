@@ -266,18 +266,21 @@ def multifidelity_variance(
     the estimator's delta-method standard error above to that of the plain ``s_x^2`` by the
     same rule (``sqrt(Var(u) / n)``, on the same squared deviations), the log-scale half-widths
     of :func:`variance_estimate`'s (Bonett's) interval of ``s_x^2`` are scaled by ``r`` about
-    ``ln V``; ``stderr`` is ``r`` times that estimate's standard error, and
-    ``variance_reduction = 1 / r^2``. In the ratio the two estimates' common small-sample
-    error largely cancels. The delta-method standard error alone underestimates at small
+    ``ln V``; ``stderr`` is ``r`` times that estimate's relative standard error, times ``V``
+    (its root mean square over replications is 0.93-1.05 times the estimates' standard
+    deviation at n = 8 and 16, tests/stochastic/test_multifidelity.py). In the ratio the two
+    estimates' common small-sample error largely cancels. The delta-method standard error alone underestimates at small
     ``n`` (the variance of the squared deviations, from ``n`` of them, is mostly
     underestimated): its interval ``V exp(-/+ t se / V)`` covered, where the cheap model
     explains a third of the expensive one's variance (``hi = lo + 1.5 sd e``, rho 0.55;
     benchmarks/bench_coverage.py, 4000 replications, n = 16 / 50 / 200), 0.872 / 0.920 /
     0.950 for normal samples, 0.863 / 0.915 / 0.939 for Gamma(4) and 0.850 / 0.894 / 0.933
     for lognormal(0, 0.5); the calibrated one 0.934 / 0.938 / 0.956, 0.930 / 0.939 / 0.945
-    and 0.917 / 0.923 / 0.941. With a cheap model within 1 % it covers 0.944-0.972 (it was
-    0.910-0.956). Symmetric on the natural scale, ``V -/+ z stderr``, if ``V <= 0``
-    (possible only with a coefficient far from its optimum).
+    and 0.920 / 0.923 / 0.941. With a cheap model within 1 % it covers 0.944-0.972 (it was
+    0.910-0.956). Where ``V <= 0`` (a coefficient far from its optimum, estimated from very
+    few pairs: 10 % of the runs at n = 4 in that case, 1 % at n = 8) or ``beta = 0`` (a
+    constant cheap output), the control variate is not used: the plain estimate and its
+    interval are returned.
 
     References
     ----------
@@ -315,7 +318,7 @@ def multifidelity_variance(
     value = x.var(axis=0, ddof=1) - beta * (y.var(axis=0, ddof=1) - all_lo.var(axis=0, ddof=1))
     # As for the mean, with u, v for x, y: the residual of u on v over the paired samples
     # (divisor n - 2, with the coefficient's own error), and the cheap variance over all N
-    # samples, whose standard error is variance_estimate's on them (Bonett's kurtosis).
+    # samples (below).
     see = np.maximum(suu - beta * suv, 0.0) / (n - 2)
     a = see / n * (1.0 + (m / N) ** 2 * (1.0 / n + 1.0 / m))
     # the cheap variance over all N samples, by the same delta rule as the rest (a ratio of
@@ -332,12 +335,20 @@ def multifidelity_variance(
     s2 = np.asarray(plain.value, dtype=float).reshape(-1)
     p_lo = np.asarray(plain.ci_low, dtype=float).reshape(-1)
     p_hi = np.asarray(plain.ci_high, dtype=float).reshape(-1)
-    se = r * np.asarray(plain.stderr, dtype=float).reshape(-1)
-    pos = (value > 0.0) & (p_lo > 0.0) & (s2 > 0.0)
-    z = stats.norm.ppf(0.5 + 0.5 * c)
+    p_se = np.asarray(plain.stderr, dtype=float).reshape(-1)
+    # Where the control variate cannot be used, the plain estimate, its interval and no
+    # claimed reduction: V <= 0 (a coefficient far off, from very few pairs: 10 % of the runs
+    # at n = 4, where V -/+ z se covered the truth a quarter of the time), or beta = 0 exactly
+    # (a constant cheap output: V = s_x^2, and r > 1 would only widen the plain interval).
+    use = (value > 0.0) & (p_lo > 0.0) & (s2 > 0.0) & (beta != 0.0)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        lo_w = np.where(pos, np.log(s2 / p_lo), 0.0)
-        hi_w = np.where(pos, np.log(p_hi / s2), 0.0)
-        lo_b = np.where(pos, value * np.exp(-r * lo_w), value - z * se)
-        hi_b = np.where(pos, value * np.exp(r * hi_w), value + z * se)
-    return _finish(value, se, lo_b, hi_b, n, m, c, beta, rho, plain, tail)
+        lo_w = np.where(use, np.log(s2 / p_lo), 0.0)
+        hi_w = np.where(use, np.log(p_hi / s2), 0.0)
+        lo_b = np.where(use, value * np.exp(-r * lo_w), p_lo)
+        hi_b = np.where(use, value * np.exp(r * hi_w), p_hi)
+        # the standard error of the same relative size as the plain one's, times r: the
+        # interval's width is relative to V
+        se = np.where(use, r * p_se * value / np.where(s2 > 0.0, s2, 1.0), p_se)
+    value = np.where(use, value, s2)
+    out = _finish(value, se, lo_b, hi_b, n, m, c, beta, rho, plain, tail)
+    return out

@@ -510,6 +510,9 @@ def _fig4_acc_psd(r: _Results) -> tuple[Figure, str]:
     names = [c["name"] for c in comps]
     which = (f"{names[0]}" if n == 1 else f"{names[0]} (left) and {names[1]} (right)" if n == 2
              else ", ".join(names[:-1]) + f" and {names[-1]} (panels in that order)")
+    held = min(series["init"].shape[0], series["opt"].shape[0])
+    if held > n:  # the panels stop at _MAX_PANELS: say so
+        which += f", the first {n} of the {held} components"
     cap = (f"Sample mean of the PSD of {which}, at "
            f"d_init{_fmt_d(r.design('d_init'), _d_units(r.summary))} (dashed) and "
            f"d_opt{_fmt_d(r.design('d_opt'), _d_units(r.summary))} (solid): "
