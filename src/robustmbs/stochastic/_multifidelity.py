@@ -259,8 +259,8 @@ def multifidelity_variance(
     samples. As for the mean, ``Var(V)`` is about ``sigma_r^2 / n (1 + (m/N)^2 (1/n + 1/m))
     + beta^2 Var(s_{y,N}^2)``, ``r`` the residual of ``u`` regressed on ``v`` (estimated with
     divisor n - 2) and ``Var(s_{y,N}^2)`` the variance of the squared deviations of all ``N``
-    cheap samples over ``N``. The estimated ``beta``
-    leaves a bias of order 1/n, against a standard error of order n^(-1/2).
+    cheap samples over ``N``. The estimated ``beta`` leaves a bias of order 1/n, against a
+    standard error of order n^(-1/2).
 
     The interval is calibrated on the high-fidelity samples' own: with ``r`` the ratio of
     the estimator's delta-method standard error above to that of the plain ``s_x^2`` by the
@@ -269,9 +269,9 @@ def multifidelity_variance(
     ``ln V``; ``stderr`` is ``r`` times that estimate's relative standard error, times ``V``
     (its root mean square over replications is 0.93-1.05 times the estimates' standard
     deviation at n = 8 and 16, tests/stochastic/test_multifidelity.py). In the ratio the two
-    estimates' common small-sample error largely cancels. The delta-method standard error alone underestimates at small
-    ``n`` (the variance of the squared deviations, from ``n`` of them, is mostly
-    underestimated): its interval ``V exp(-/+ t se / V)`` covered, where the cheap model
+    estimates' common small-sample error largely cancels. The delta-method standard error
+    alone underestimates at small ``n`` (the variance of the squared deviations, from ``n`` of
+    them, is mostly underestimated): its interval ``V exp(-/+ t se / V)`` covered, where the cheap model
     explains a third of the expensive one's variance (``hi = lo + 1.5 sd e``, rho 0.55;
     benchmarks/bench_coverage.py, 4000 replications, n = 16 / 50 / 200), 0.872 / 0.920 /
     0.950 for normal samples, 0.863 / 0.915 / 0.939 for Gamma(4) and 0.850 / 0.894 / 0.933
@@ -328,8 +328,7 @@ def multifidelity_variance(
     # r: this estimator's delta-method standard error over the plain s_x^2's by the same rule
     # (the variance of u over n); its interval is the plain (Bonett) one of s_x^2, its
     # log-scale half-widths scaled by r (Notes: the delta method alone undercovered, 0.81 at
-    # n = 8 and 0.87 at n = 16; the two parts calibrated apart, 0.89-0.92 where the cheap
-    # model explains little of the variance)
+    # n = 8 and 0.87 at n = 16)
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(suu > 0.0, np.sqrt((a + b) / (suu / (n - 1.0) / n)), 0.0)
     s2 = np.asarray(plain.value, dtype=float).reshape(-1)
@@ -349,6 +348,4 @@ def multifidelity_variance(
         # the standard error of the same relative size as the plain one's, times r: the
         # interval's width is relative to V
         se = np.where(use, r * p_se * value / np.where(s2 > 0.0, s2, 1.0), p_se)
-    value = np.where(use, value, s2)
-    out = _finish(value, se, lo_b, hi_b, n, m, c, beta, rho, plain, tail)
-    return out
+    return _finish(np.where(use, value, s2), se, lo_b, hi_b, n, m, c, beta, rho, plain, tail)

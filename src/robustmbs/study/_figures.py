@@ -125,19 +125,20 @@ def bounds_reached(summary: Mapping[str, Any]) -> list[dict[str, Any]]:
         summary does not say (no bounds, no d_opt). An optimum on the box's edge is the box's
         answer, not the model's: a wider box may lower the cost further.
     """
-    case = summary.get("case")
-    items = case.get("design_variables") if isinstance(case, Mapping) else None
+    items = _design_items(summary)
     d = summary.get("d_opt")
-    if not isinstance(items, list) or not isinstance(d, (list, tuple)) or len(d) != len(items):
+    if items is None or not isinstance(d, (list, tuple)) or len(d) != len(items):
         return []
     out = []
     for item, x in zip(items, d, strict=True):
+        box = _range(item)
         try:
-            lo, hi, v = float(item["lower"]), float(item["upper"]), float(x)
-        except (KeyError, TypeError, ValueError):
+            v = float(x)
+        except (TypeError, ValueError):
             continue
-        if not (math.isfinite(lo) and math.isfinite(hi) and math.isfinite(v)) or hi <= lo:
+        if box is None or not math.isfinite(v):
             continue
+        lo, hi = box
         tol = _AT_BOUND * (hi - lo)
         for which, b in (("lower", lo), ("upper", hi)):
             if abs(v - b) <= tol:
@@ -149,20 +150,25 @@ def bounds_reached(summary: Mapping[str, Any]) -> list[dict[str, Any]]:
 def design_ranges(summary: Mapping[str, Any]) -> list[tuple[float, float]] | None:
     """(lower, upper) of every design variable, from ``summary["case"]``; None where any is
     missing or not a finite, increasing pair."""
+    items = _design_items(summary)
+    boxes = [_range(item) for item in items or ()]
+    return None if not boxes or None in boxes else boxes
+
+
+def _design_items(summary: Mapping[str, Any]) -> list[Any] | None:
+    """``summary["case"]["design_variables"]`` where it is a list, else None."""
     case = summary.get("case")
     items = case.get("design_variables") if isinstance(case, Mapping) else None
-    if not isinstance(items, list) or not items:
+    return items if isinstance(items, list) else None
+
+
+def _range(item: Any) -> tuple[float, float] | None:
+    """A design variable's (lower, upper) where both are finite and increasing, else None."""
+    try:
+        lo, hi = float(item["lower"]), float(item["upper"])
+    except (KeyError, TypeError, ValueError):
         return None
-    out = []
-    for item in items:
-        try:
-            lo, hi = float(item["lower"]), float(item["upper"])
-        except (KeyError, TypeError, ValueError):
-            return None
-        if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
-            return None
-        out.append((lo, hi))
-    return out
+    return (lo, hi) if math.isfinite(lo) and math.isfinite(hi) and hi > lo else None
 
 
 def performance_components(summary: Mapping[str, Any]) -> list[dict[str, str]]:
@@ -301,8 +307,8 @@ def _upto(fmax: float, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.nda
     """The points of an increasing x up to the first one beyond ``fmax`` (the line still reaches
     the axis' edge). The reference study's seat PSDs go to 76 Hz (7601 points) and Fig. 4 shows
     [0, 20] Hz: whole, each line was over the rasterisation limit and went into the SVG and PDF
-    as a bitmap; cut, the lines are vector paths (crisp when zoomed) and the figure draws 12 %
-    faster. An x that is not increasing is kept whole."""
+    as a bitmap; cut, the lines are vector paths (crisp when zoomed). An x that is not
+    increasing is kept whole."""
     if x.size < 2 or np.any(np.diff(x) < 0):
         return x, y
     n = int(np.searchsorted(x, fmax, side="right")) + 1

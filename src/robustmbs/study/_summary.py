@@ -19,11 +19,11 @@ from robustmbs.errors import InputError
 __all__ = ["StudySummary", "load_summary"]
 
 
-
 def squared_units(units: str) -> str:
     """The square of a unit as the tables and figures write it: ``m`` -> ``m^2``, a compound
     unit in brackets, ``m/s^2`` -> ``(m/s^2)^2``."""
     return f"{units}^2" if units.isascii() and units.isalpha() else f"({units})^2"
+
 
 @dataclass(frozen=True)
 class StudySummary:
